@@ -1,0 +1,22 @@
+# Root config shared by every damperml app (simulate, features, train, evaluate) and by
+# `dvc exp run` (DVC composes params.yaml from this file). Each app reads the groups it needs;
+# an experiment (conf/experiment/*.yaml) overrides only what differs, across all stages.
+defaults:
+  - _self_
+  - paths: default
+  - track: zmigrod
+  - irregularity: german_high
+  - vehicle: manchester_coach
+  - scenarios: study
+  - simulate: study
+  - features: study
+  - split: study
+  - model: mlp1
+  - trainer: paper
+  - scoring: default
+  - tracking: default
+  - observer: default
+  - experiment: null
+  - override hydra/job_logging: default
+
+seed: 0
