@@ -17,6 +17,5 @@ defaults:
   - tracking: default
   - observer: default
   - experiment: null
-  - override hydra/job_logging: default
 
 seed: 0

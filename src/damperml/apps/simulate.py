@@ -1,0 +1,250 @@
+"""``damperml-simulate``: simulate the coach over a track for a set of fault scenarios.
+
+One file per run under ``${paths.raw_dir}/<simulate.campaign>/<run_id>.npz`` (format:
+:func:`damperml.data.write_run`). Runs are grouped into batches that share a time grid and an
+irregularity realisation (all scenarios of one seed and speed) and integrated together by
+:func:`damperml.simulation.simulate_batch`; batches go in parallel over ``simulate.n_jobs``
+processes. A run whose file exists with the same input hash is skipped, so an interrupted
+command resumes where it stopped; writes are atomic, so it leaves no partial file.
+
+Examples
+--------
+``damperml-simulate`` (the study's 16 runs), ``damperml-simulate simulate.seeds=[0,1]
+simulate.scenarios=[Sc1,Sc4] simulate.speeds_kmh=[120]``, ``damperml-simulate
+simulate=extended``.
+"""
+
+from __future__ import annotations
+
+import logging
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+import damperml
+from damperml.data import read_run, run_input_hash, write_run
+from damperml.scenarios import Scenario, scenarios_from_config
+
+log = logging.getLogger(__name__)
+
+CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
+
+
+@dataclass
+class RunSpec:
+    """One run to simulate: a scenario at a speed on one irregularity seed."""
+
+    run_id: str
+    scenario: Scenario
+    speed_kmh: float
+    seed: int
+    payload_factor: float
+    input_hash: str
+    path: Path
+    meta: dict = field(default_factory=dict)
+
+
+def _speeds_for_seed(sim_cfg: DictConfig, seed: int) -> list[float]:
+    """Speeds [km/h] run on one seed: the fixed list or draws from ``speed_sampling``."""
+    if sim_cfg.speed_sampling is not None:
+        lo, hi = (float(v) for v in sim_cfg.speed_sampling.range_kmh)
+        n = int(sim_cfg.speed_sampling.per_seed)
+        if not 0 < lo < hi:
+            raise ValueError(f"simulate.speed_sampling.range_kmh = {[lo, hi]} must satisfy 0 < lo < hi")
+        # Own stream per seed, so adding seeds never changes the speeds of existing ones.
+        rng = np.random.default_rng([seed, 0x5EED])
+        return [round(float(v), 1) for v in rng.uniform(lo, hi, n)]
+    speeds = [float(v) for v in sim_cfg.speeds_kmh]
+    for v in speeds:
+        if not v > 0:
+            raise ValueError(f"simulate.speeds_kmh contains {v!r}; speeds must be > 0 km/h")
+    return speeds
+
+
+def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
+    """Expand the config into batches of runs.
+
+    Parameters
+    ----------
+    cfg : DictConfig
+        The composed root config.
+
+    Returns
+    -------
+    list of list of RunSpec
+        One inner list per (seed, speed, payload) batch, sharing time grid and irregularities.
+
+    Raises
+    ------
+    ValueError
+        Unknown scenario name, empty seed list, or a non-positive speed.
+    """
+    sim = cfg.simulate
+    all_scenarios = scenarios_from_config(OmegaConf.to_container(cfg.scenarios, resolve=True))
+    names = list(all_scenarios) if sim.scenarios is None else [str(n) for n in sim.scenarios]
+    unknown = [n for n in names if n not in all_scenarios]
+    if unknown:
+        raise ValueError(f"simulate.scenarios: unknown scenario(s) {unknown}; known: {list(all_scenarios)}")
+    seeds = [int(s) for s in sim.seeds]
+    if not seeds:
+        raise ValueError("simulate.seeds is empty")
+    common = {
+        "track": OmegaConf.to_container(cfg.track, resolve=True),
+        "irregularity": OmegaConf.to_container(cfg.irregularity, resolve=True),
+        "vehicle": OmegaConf.to_container(cfg.vehicle, resolve=True),
+        "fs_hz": float(sim.fs_hz),
+        "s_start_m": float(sim.s_start_m),
+        "s_end_m": None if sim.s_end_m is None else float(sim.s_end_m),
+        "sensor_noise": OmegaConf.to_container(sim.sensor_noise) if sim.sensor_noise else None,
+        "damperml_version": damperml.__version__,
+    }
+    out_dir = Path(cfg.paths.raw_dir) / str(sim.campaign)
+    batches = []
+    for seed in seeds:
+        for speed in _speeds_for_seed(sim, seed):
+            payload = 1.0
+            if sim.payload_variation:
+                f = float(sim.payload_variation.max_fraction)
+                if not 0 <= f < 1:
+                    raise ValueError(f"simulate.payload_variation.max_fraction = {f!r} must be in [0, 1)")
+                rng = np.random.default_rng([seed, int(round(speed * 10)), 0xB0D7])
+                payload = round(float(rng.uniform(1 - f, 1 + f)), 4)
+            batch = []
+            for name in names:
+                sc = all_scenarios[name]
+                inputs = dict(common, scenario=name, damper_fractions=list(sc.fractions()),
+                              speed_kmh=speed, seed=seed, payload_factor=payload)
+                h = run_input_hash(inputs)
+                run_id = f"{name}_v{speed:g}_seed{seed}" + (f"_p{payload:g}" if payload != 1.0 else "")
+                meta = {
+                    "run_id": run_id,
+                    "campaign": str(sim.campaign),
+                    "scenario": name,
+                    "category": sc.category,
+                    "damper_fractions": dict(zip(damperml.scenarios.DAMPERS, sc.fractions())),
+                    "speed_kmh": speed,
+                    "seed": seed,
+                    "payload_factor": payload,
+                    "track": str(cfg.track.get("name", "track")),
+                    "irregularity": str(cfg.irregularity.get("name", "irregularity")),
+                    "fs_hz": float(sim.fs_hz),
+                    "sensor_noise": common["sensor_noise"],
+                    "input_hash": h,
+                    "damperml_version": damperml.__version__,
+                }
+                batch.append(RunSpec(run_id, sc, speed, seed, payload, h, out_dir / f"{run_id}.npz", meta))
+            batches.append(batch)
+    return batches
+
+
+def _is_done(spec: RunSpec, overwrite: bool) -> bool:
+    """True if the run file exists with the same input hash; error if its inputs changed."""
+    if not spec.path.exists():
+        return False
+    try:
+        old_hash = read_run(spec.path).meta.get("input_hash")
+    except Exception as exc:  # unreadable file: recompute and replace it
+        log.warning("run %s: existing file unreadable (%s); recomputing", spec.run_id, exc)
+        return False
+    if old_hash == spec.input_hash:
+        return True
+    if overwrite:
+        return False
+    raise FileExistsError(
+        f"run {spec.run_id}: {spec.path} exists with input hash {old_hash}, but the inputs now hash "
+        f"to {spec.input_hash}; use another simulate.campaign or set simulate.overwrite=true"
+    )
+
+
+def run_batch(cfg_yaml: str, batch: list[RunSpec]) -> list[str]:
+    """Simulate one batch and write its run files (runs in a worker process).
+
+    Returns
+    -------
+    list of str
+        The run ids written.
+    """
+    from damperml.simulation import simulate_batch
+    from damperml.track import load_irregularities, load_track
+    from damperml.vehicle import CoachModel
+
+    cfg = OmegaConf.create(cfg_yaml)
+    sim = cfg.simulate
+    layout = load_track(cfg.track)
+    irregularities = load_irregularities(cfg.irregularity, seed=batch[0].seed)
+    model = CoachModel.from_config(cfg.vehicle, payload_factor=batch[0].payload_factor)
+    noise = None
+    if sim.sensor_noise:
+        noise = float(sim.sensor_noise.std_ms2)
+    rng = np.random.default_rng([batch[0].seed, int(round(batch[0].speed_kmh * 10)), 0x401])
+    results = simulate_batch(
+        model, layout, irregularities, batch[0].speed_kmh,
+        [spec.scenario.fractions() for spec in batch],
+        fs_hz=float(sim.fs_hz), s_start_m=float(sim.s_start_m),
+        s_end_m=None if sim.s_end_m is None else float(sim.s_end_m),
+        sensor_noise=noise, rng=rng,
+    )
+    sections = [[int(sec.number), float(sec.start_m), float(sec.end_m)] for sec in layout.sections]
+    for spec, result in zip(batch, results):
+        write_run(spec.path, result.arrays(), dict(spec.meta, sections=sections))
+    return [spec.run_id for spec in batch]
+
+
+def simulate_campaign(cfg: DictConfig) -> list[Path]:
+    """Simulate every run of ``cfg.simulate`` not already on disk.
+
+    Parameters
+    ----------
+    cfg : DictConfig
+        The composed root config.
+
+    Returns
+    -------
+    list of Path
+        All run files of the campaign (existing and new).
+
+    Raises
+    ------
+    RuntimeError
+        If any batch failed; the failures are named, the other runs are kept.
+    """
+    batches = plan_runs(cfg)
+    overwrite = bool(cfg.simulate.overwrite)
+    todo = [b for b in ([s for s in batch if not _is_done(s, overwrite)] for batch in batches) if b]
+    n_total = sum(len(b) for b in batches)
+    n_todo = sum(len(b) for b in todo)
+    log.info("campaign %s: %d runs, %d to simulate", cfg.simulate.campaign, n_total, n_todo)
+    cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+    failures = []
+    n_jobs = max(1, min(int(cfg.simulate.n_jobs), len(todo) or 1))
+    with tqdm(total=n_todo, desc="simulate", unit="run") as bar:
+        if n_jobs == 1:
+            for batch in todo:
+                try:
+                    bar.update(len(run_batch(cfg_yaml, batch)))
+                except Exception as exc:
+                    failures.append((batch, exc))
+        else:
+            with ProcessPoolExecutor(max_workers=n_jobs) as pool:
+                futures = {pool.submit(run_batch, cfg_yaml, b): b for b in todo}
+                for fut in as_completed(futures):
+                    try:
+                        bar.update(len(fut.result()))
+                    except Exception as exc:
+                        failures.append((futures[fut], exc))
+    if failures:
+        lines = [f"  {', '.join(s.run_id for s in b)}: {type(e).__name__}: {e}" for b, e in failures]
+        raise RuntimeError(f"{len(failures)} batch(es) failed, no file written for them:\n" + "\n".join(lines))
+    return [spec.path for batch in batches for spec in batch]
+
+
+@hydra.main(config_path=CONF_DIR, config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    """Console entry point of ``damperml-simulate`` (Hydra reports errors and exits 1)."""
+    paths = simulate_campaign(cfg)
+    log.info("%d run files in %s", len(paths), Path(cfg.paths.raw_dir) / str(cfg.simulate.campaign))
