@@ -1,0 +1,755 @@
+"""Binned Welch PSD features: one 91 x 36 matrix per run and track section (window).
+
+Section 7.1 of the damper study (Melnik et al.): the classifiers see the PSDs of the 36
+acceleration channels, "decimated and their range reduced to 20 Hz", divided into bins of
+0.22 Hz whose height is "the mean value of the samples located in the bin", giving a
+91 x 36 matrix per simulation file and track section, normalised "so there would be no
+discrepancy among PSD maximum values" between track conditions or payloads.
+
+Choices made here (the paper gives no Welch settings; see docs/features.md):
+
+* **No signal decimation.** The PSD is computed from the full-rate signal (200 Hz) and cut
+  to 0-20.02 Hz. Decimating the signal to 40 Hz first would put the anti-alias filter's
+  roll-off (scipy's default cut-off is 0.8 x Nyquist = 16 Hz) inside the analysed band.
+  "Decimated" is read as what the binning does to the PSD: many PSD samples -> 91 bins.
+* **Bins** ``i = 0 .. 90`` cover ``[0.22 i, 0.22 (i + 1))`` Hz (the last ends at 20.02 Hz);
+  the bin height is the mean of the PSD samples in the bin.
+* **Welch** (as ``scipy.signal.welch``): Hann window, segments of at least 10 s (true
+  resolution <= 0.1 Hz at any sampling rate) stretched to tile the record, 50 % overlap,
+  linear detrending per segment (removes the quasi-static lateral acceleration ramp of
+  transition curves, which is curving, not vibration), one-sided density [(m/s^2)^2/Hz].
+  The FFT length ``nfft`` (zero-padding) is chosen so that the frequency grid divides the
+  bin width exactly (200 Hz: nfft = 10000, df = 0.02 Hz, 11 PSD
+  samples per bin), so no bin is ever empty and binning conserves power exactly.
+* **Short records** (shorter than one segment, e.g. section 2, 280 m = 6.3 s at 160 km/h):
+  one Hann-windowed periodogram of the whole record, zero-padded to the same grid; the true
+  resolution is then ``fs / n`` (0.159 Hz for section 2 at 160 km/h), still finer than a bin.
+  Records shorter than ``min_record_s`` are rejected.
+* **Normalisation** ``per_channel_max`` (the study's): every channel's binned PSD is divided
+  by its maximum, so every PSD maximum is 1 whatever the track quality or payload.
+  Alternatives: ``matrix_max``, ``log10_standardised``, ``none``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from fractions import Fraction
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+from scipy import fft as sp_fft
+from scipy import signal
+
+from damperml.channels import CHANNELS
+from damperml.scenarios import DAMPERS
+
+if TYPE_CHECKING:
+    from damperml.data import RunRecord
+
+log = logging.getLogger(__name__)
+
+BIN_WIDTH_HZ: float = 0.22
+"""Width of a PSD bin [Hz] (section 7.1)."""
+
+N_BINS: int = 91
+"""Number of bins: 91 x 0.22 Hz = 20.02 Hz (section 7.1)."""
+
+NORMALISATIONS: tuple[str, ...] = ("per_channel_max", "matrix_max", "log10_standardised", "none")
+"""Available normalisations; ``per_channel_max`` is the study's."""
+
+DETRENDS: tuple[str, ...] = ("linear", "constant", "none")
+
+_MAX_ALIGNED_NFFT = 1 << 18
+"""Largest FFT length used to align the frequency grid exactly with the bins."""
+
+_LOG_FLOOR = 1e-12
+"""log10 normalisation: PSD values below this fraction of the channel maximum are clipped."""
+
+
+# --------------------------------------------------------------------------------------------
+# Configuration
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WelchSettings:
+    """Settings of ``scipy.signal.welch``.
+
+    Parameters
+    ----------
+    window : str
+        Window name for ``scipy.signal.get_window`` (default ``"hann"``).
+    segment_s : float
+        Shortest segment [s]: segments are stretched to tile the record (see
+        :func:`segment_length`); a record shorter than one segment is one segment. 10 s gives
+        a true resolution of at most 0.1 Hz (>= 2.2 independent values per bin).
+    overlap : float
+        Segment overlap as a fraction of the segment, in [0, 1).
+    detrend : str
+        ``"linear"``, ``"constant"`` or ``"none"`` (per segment).
+    """
+
+    window: str = "hann"
+    segment_s: float = 10.0
+    overlap: float = 0.5
+    detrend: str = "linear"
+
+    def __post_init__(self) -> None:
+        if not self.segment_s > 0:
+            raise ValueError(f"welch.segment_s = {self.segment_s!r}; expected > 0")
+        if not 0.0 <= self.overlap < 1.0:
+            raise ValueError(f"welch.overlap = {self.overlap!r}; expected in [0, 1)")
+        if self.detrend not in DETRENDS:
+            raise ValueError(f"welch.detrend = {self.detrend!r}; expected one of {DETRENDS}")
+        signal.get_window(self.window, 8)  # raises ValueError for an unknown window
+
+
+@dataclass(frozen=True)
+class WindowSettings:
+    """How each track section is cut into analysis windows.
+
+    Parameters
+    ----------
+    length_m : float or None
+        Window length [m]; ``None`` (the study) = one window per section, the whole section.
+        A section shorter than ``length_m`` gives one window, the whole section.
+    overlap : float
+        Overlap of consecutive windows as a fraction of ``length_m``, in [0, 1). The windows
+        are centred in the section (the unused remainder is split between both ends).
+    """
+
+    length_m: float | None = None
+    overlap: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.length_m is not None and not self.length_m > 0:
+            raise ValueError(f"windows.length_m = {self.length_m!r}; expected > 0 or null")
+        if not 0.0 <= self.overlap < 1.0:
+            raise ValueError(f"windows.overlap = {self.overlap!r}; expected in [0, 1)")
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Everything that determines the features of a run (the ``features`` config group).
+
+    Parameters
+    ----------
+    bin_width_hz : float
+        PSD bin width [Hz] (study: 0.22).
+    n_bins : int
+        Number of bins from 0 Hz (study: 91).
+    welch : WelchSettings
+    normalisation : str
+        One of :data:`NORMALISATIONS`.
+    windows : WindowSettings
+    sections : tuple of int or None
+        Section numbers to use; ``None`` = every section listed in the run's meta.
+    min_record_s : float
+        Windows with less data than this [s] are skipped (logged); a record shorter than
+        this passed to :func:`binned_psd` is an error.
+    """
+
+    bin_width_hz: float = BIN_WIDTH_HZ
+    n_bins: int = N_BINS
+    welch: WelchSettings = field(default_factory=WelchSettings)
+    normalisation: str = "per_channel_max"
+    windows: WindowSettings = field(default_factory=WindowSettings)
+    sections: tuple[int, ...] | None = None
+    min_record_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not self.bin_width_hz > 0:
+            raise ValueError(f"bins.width_hz = {self.bin_width_hz!r}; expected > 0")
+        if int(self.n_bins) != self.n_bins or self.n_bins < 1:
+            raise ValueError(f"bins.count = {self.n_bins!r}; expected an integer >= 1")
+        if self.normalisation not in NORMALISATIONS:
+            raise ValueError(
+                f"normalisation = {self.normalisation!r}; expected one of {NORMALISATIONS}"
+            )
+        if not self.min_record_s > 0:
+            raise ValueError(f"min_record_s = {self.min_record_s!r}; expected > 0")
+
+    _KEYS = ("version", "campaign", "description", "bins", "welch", "normalisation", "windows",
+             "sections", "min_record_s")
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping | FeatureConfig) -> FeatureConfig:
+        """Build from a ``features`` config mapping (or return a FeatureConfig unchanged).
+
+        Parameters
+        ----------
+        cfg : mapping
+            ``{bins: {width_hz, count}, welch: {window, segment_s, overlap, detrend},
+            normalisation, windows: {length_m, overlap}, sections, min_record_s}``; missing
+            keys take the defaults; ``version``, ``campaign`` and ``description`` are
+            allowed and ignored here.
+
+        Raises
+        ------
+        ValueError
+            Unknown keys or invalid values.
+        """
+        if isinstance(cfg, FeatureConfig):
+            return cfg
+        cfg = dict(cfg.items())
+        unknown = set(cfg) - set(cls._KEYS)
+        if unknown:
+            raise ValueError(f"features config: unknown keys {sorted(unknown)}; known: {cls._KEYS}")
+        bins = dict((cfg.get("bins") or {}).items())
+        unknown = set(bins) - {"width_hz", "count"}
+        if unknown:
+            raise ValueError(f"features.bins: unknown keys {sorted(unknown)}")
+        welch = dict((cfg.get("welch") or {}).items())
+        windows = dict((cfg.get("windows") or {}).items())
+        try:
+            welch_s = WelchSettings(**{k: (float(v) if k in ("segment_s", "overlap") else str(v))
+                                       for k, v in welch.items()})
+            windows_s = WindowSettings(**{k: (None if v is None else float(v))
+                                          for k, v in windows.items()})
+        except TypeError as err:
+            raise ValueError(f"features config: {err}") from None
+        sections = cfg.get("sections")
+        return cls(
+            bin_width_hz=float(bins.get("width_hz", BIN_WIDTH_HZ)),
+            n_bins=int(bins.get("count", N_BINS)),
+            welch=welch_s,
+            normalisation=str(cfg.get("normalisation", "per_channel_max")),
+            windows=windows_s,
+            sections=None if sections is None else tuple(int(s) for s in sections),
+            min_record_s=float(cfg.get("min_record_s", 2.0)),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as plain JSON types, in the layout :meth:`from_mapping` reads."""
+        return {
+            "bins": {"width_hz": self.bin_width_hz, "count": self.n_bins},
+            "welch": asdict(self.welch),
+            "normalisation": self.normalisation,
+            "windows": asdict(self.windows),
+            "sections": None if self.sections is None else list(self.sections),
+            "min_record_s": self.min_record_s,
+        }
+
+
+# --------------------------------------------------------------------------------------------
+# PSD and bins
+# --------------------------------------------------------------------------------------------
+
+
+def bin_centres_hz(bin_width_hz: float = BIN_WIDTH_HZ, n_bins: int = N_BINS) -> np.ndarray:
+    """Centres [Hz] of the bins ``[w i, w (i + 1))``, ``i = 0 .. n_bins - 1``, shape (n_bins,).
+
+    Examples
+    --------
+    >>> c = bin_centres_hz()
+    >>> c.shape, round(float(c[0]), 2), round(float(c[-1]), 2)
+    ((91,), 0.11, 19.91)
+    """
+    return (np.arange(int(n_bins)) + 0.5) * float(bin_width_hz)
+
+
+def psd_nfft(fs_hz: float, nperseg: int, bin_width_hz: float = BIN_WIDTH_HZ) -> int:
+    """FFT length for Welch: >= ``nperseg`` and, where possible, a grid that divides the bins.
+
+    With ``fs / bin_width = p / q`` in lowest terms (200 / 0.22 = 10000 / 11), ``nfft`` a
+    multiple of ``p`` puts exactly ``q * nfft / p`` grid points in every bin (11 at
+    nfft = 10000, 200 Hz). If ``p`` would exceed 2**18 the grid is only made fine (>= 8
+    points per bin) and bins hold 8 or 9 points.
+
+    Parameters
+    ----------
+    fs_hz : float
+        Sampling rate [Hz].
+    nperseg : int
+        Welch segment length [samples].
+    bin_width_hz : float
+        Bin width [Hz].
+
+    Returns
+    -------
+    int
+    """
+    fs = Fraction(fs_hz).limit_denominator(10_000)
+    bw = Fraction(bin_width_hz).limit_denominator(10_000)
+    exact = abs(float(fs) - fs_hz) <= 1e-12 * fs_hz and abs(float(bw) - bin_width_hz) <= 1e-12
+    base = (fs / bw).numerator
+    if exact and base <= _MAX_ALIGNED_NFFT:
+        return base * max(1, math.ceil(nperseg / base))
+    return max(int(nperseg), math.ceil(8 * fs_hz / bin_width_hz))
+
+
+@dataclass(frozen=True)
+class BinnedPSD:
+    """Binned PSDs of several channels with labelled axes.
+
+    Attributes
+    ----------
+    values : ndarray, shape (n_bins, n_channels)
+        Bin means of the PSD [(m/s^2)^2/Hz] or, after normalisation, dimensionless.
+    freqs_hz : ndarray, shape (n_bins,)
+        Bin centres [Hz].
+    channels : tuple of str
+        Channel names (columns).
+    normalisation : str
+        ``"none"`` for physical units, else the applied normalisation.
+    resolution_hz : float
+        True frequency resolution ``fs / nperseg`` of the Welch estimate [Hz].
+    nperseg, nfft, n_segments, n_samples : int
+        Welch segment length, FFT length, number of averaged segments, record length.
+    """
+
+    values: np.ndarray
+    freqs_hz: np.ndarray
+    channels: tuple[str, ...]
+    normalisation: str
+    resolution_hz: float
+    nperseg: int
+    nfft: int
+    n_segments: int
+    n_samples: int
+
+    def to_frame(self) -> pd.DataFrame:
+        """The values as a DataFrame (index: bin centre [Hz], columns: channels)."""
+        return pd.DataFrame(self.values, index=pd.Index(self.freqs_hz, name="freq_hz"),
+                            columns=pd.Index(self.channels, name="channel"))
+
+
+def segment_length(n: int, fs_hz: float, welch: WelchSettings = WelchSettings()) -> tuple[int, int]:
+    """Welch segment length and overlap [samples] for a record of ``n`` samples.
+
+    ``segment_s`` is the *shortest* segment: with ``k`` the number of such segments that fit,
+    the segments are stretched so that ``k`` of them tile the record (scipy would leave up to
+    one hop of samples unused at the end: 28 % of section 3 at 100 km/h). A record shorter
+    than one segment is one segment.
+
+    Parameters
+    ----------
+    n : int
+        Record length [samples].
+    fs_hz : float
+        Sampling rate [Hz].
+    welch : WelchSettings
+
+    Returns
+    -------
+    nperseg, noverlap : int
+    """
+    n = int(n)
+    if n < 1:
+        raise ValueError(f"n = {n!r}; expected >= 1")
+    shortest = max(1, min(int(round(welch.segment_s * fs_hz)), n))
+    hop = shortest - min(int(math.floor(welch.overlap * shortest)), shortest - 1)
+    k = 1 + (n - shortest) // hop
+    def noverlap(length: int) -> int:
+        return min(int(math.floor(welch.overlap * length)), length - 1)
+
+    nperseg = min(n, int(math.floor(n / (1 + (k - 1) * (1 - welch.overlap)))))
+    # integer rounding of the overlap can make k segments overrun the record by a little
+    while nperseg > shortest and (k - 1) * (nperseg - noverlap(nperseg)) + nperseg > n:
+        nperseg -= 1
+    nperseg = max(nperseg, shortest)
+    return nperseg, noverlap(nperseg)
+
+
+def welch_psd(
+    acc: np.ndarray, fs_hz: float, welch: WelchSettings = WelchSettings(),
+    bin_width_hz: float = BIN_WIDTH_HZ, max_freq_hz: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, dict[str, int | float]]:
+    """One-sided Welch PSD of each column of ``acc`` on the bin-aligned grid of :func:`psd_nfft`.
+
+    Equal (to rounding) to ``scipy.signal.welch(acc, fs, window, nperseg, noverlap, nfft,
+    detrend, scaling="density", axis=0)``, computed for all channels at once with a strided
+    segment view and a closed-form linear detrend (scipy's per-call overhead and its
+    least-squares detrend made it ~10x slower here).
+
+    Parameters
+    ----------
+    acc : ndarray, shape (n,) or (n, n_channels)
+        Uniformly sampled signals [m/s^2].
+    fs_hz : float
+        Sampling rate [Hz].
+    welch : WelchSettings
+    bin_width_hz : float
+        Bin width [Hz] the grid is aligned to.
+    max_freq_hz : float, optional
+        Return only grid frequencies below this [Hz] (saves time; the spectrum is the same).
+
+    Returns
+    -------
+    freqs : ndarray, shape (n_freq,)
+        Grid frequencies ``k fs / nfft`` [Hz], ``n_freq = nfft // 2 + 1`` unless cut by
+        ``max_freq_hz``.
+    psd : ndarray, shape (n_freq, n_channels)
+        PSD [(unit)^2/Hz]; ``sum(psd) * fs / nfft`` is the (window-weighted) mean square of
+        the detrended record.
+    info : dict
+        ``nperseg``, ``noverlap``, ``nfft``, ``n_segments``, ``resolution_hz``.
+    """
+    x = np.asarray(acc, dtype=np.float64)
+    x = x[:, None] if x.ndim == 1 else x
+    n = x.shape[0]
+    nperseg, noverlap = segment_length(n, fs_hz, welch)
+    nfft = psd_nfft(fs_hz, nperseg, bin_width_hz)
+    step = nperseg - noverlap
+    n_segments = 1 + (n - nperseg) // step
+    w = signal.get_window(welch.window, nperseg)
+    t = np.arange(nperseg) - (nperseg - 1) / 2.0
+    n_full = nfft // 2 + 1
+    n_freq = n_full
+    if max_freq_hz is not None:
+        n_freq = min(n_full, int(math.ceil(max_freq_hz * nfft / fs_hz - 1e-9)))
+    psd = np.zeros((x.shape[1], n_freq))
+    # all segments of all channels as one strided view (n_segments, n_channels, nperseg);
+    # small chunks of segments keep the complex spectra (~4 MB) in cache: 3x faster than
+    # one big transform
+    segs = np.lib.stride_tricks.sliding_window_view(x, nperseg, axis=0)[::step][:n_segments]
+    chunk = max(1, (4 << 20) // (16 * n_full * x.shape[1]))
+    for c0 in range(0, n_segments, chunk):
+        y = segs[c0:c0 + chunk]
+        if welch.detrend != "none":
+            y = y - y.mean(axis=-1, keepdims=True)
+            if welch.detrend == "linear":  # least-squares line: slope = <y, t> / <t, t>
+                y = y - (y @ t / (t @ t))[..., None] * t
+        spec = sp_fft.rfft(y * w, n=nfft, axis=-1)[..., :n_freq]
+        psd += (spec.real**2 + spec.imag**2).sum(axis=0)
+    # one-sided density as scipy.signal.welch(scaling="density", average="mean")
+    psd *= 1.0 / (n_segments * fs_hz * np.sum(w * w))
+    # one-sided: double all but DC and (for even nfft) Nyquist
+    psd[:, 1 : min(n_freq, n_full - 1 if nfft % 2 == 0 else n_full)] *= 2.0
+    freqs = np.arange(n_freq) * (fs_hz / nfft)
+    psd = psd.T
+    info = {"nperseg": nperseg, "noverlap": noverlap, "nfft": nfft,
+            "n_segments": n_segments, "resolution_hz": fs_hz / nperseg}
+    return freqs, psd, info
+
+
+def _bin_index(freqs: np.ndarray, bin_width_hz: float, n_bins: int) -> np.ndarray:
+    # the tiny offset puts grid points that sit on a bin edge (k * w up to rounding) in the
+    # bin that starts there, as the half-open definition [w i, w (i + 1)) requires
+    idx = np.floor(freqs / bin_width_hz + 1e-9).astype(np.int64)
+    return idx[idx < n_bins]
+
+
+def bin_psd(freqs: np.ndarray, psd: np.ndarray, bin_width_hz: float = BIN_WIDTH_HZ,
+            n_bins: int = N_BINS) -> np.ndarray:
+    """Mean of the PSD samples in each bin ``[w i, w (i + 1))`` (section 7.1).
+
+    Parameters
+    ----------
+    freqs : ndarray, shape (m,)
+        Ascending grid frequencies [Hz] starting at 0.
+    psd : ndarray, shape (m, n_channels)
+    bin_width_hz : float
+    n_bins : int
+
+    Returns
+    -------
+    ndarray, shape (n_bins, n_channels)
+
+    Raises
+    ------
+    ValueError
+        The grid does not reach the last bin or leaves a bin empty (grid coarser than a bin).
+    """
+    if freqs[-1] < n_bins * bin_width_hz - bin_width_hz / 2:
+        raise ValueError(
+            f"the PSD grid ends at {freqs[-1]:.3f} Hz, below the last bin "
+            f"[{(n_bins - 1) * bin_width_hz:.2f}, {n_bins * bin_width_hz:.2f}) Hz: "
+            "the sampling rate is too low"
+        )
+    idx = _bin_index(freqs, bin_width_hz, n_bins)
+    counts = np.bincount(idx, minlength=n_bins)
+    if np.any(counts == 0):
+        raise ValueError(f"bins {np.flatnonzero(counts == 0).tolist()} hold no PSD sample")
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    return np.add.reduceat(psd[: idx.size], starts, axis=0) / counts[:, None]
+
+
+def normalise_psd(values: np.ndarray, method: str) -> np.ndarray:
+    """Normalise binned PSDs (bins x channels).
+
+    Parameters
+    ----------
+    values : ndarray, shape (n_bins, n_channels)
+        Non-negative binned PSDs.
+    method : str
+        ``per_channel_max`` (the study, section 7.1): each column divided by its maximum, so
+        every PSD maximum is 1 and scaling a channel's signal changes nothing.
+        ``matrix_max``: the whole matrix divided by its largest value (keeps the ratios
+        between channels; invariant to scaling all channels together).
+        ``log10_standardised``: log10 of each column relative to its maximum (clipped at
+        1e-12), then zero mean and unit standard deviation over the bins of that column.
+        ``none``: unchanged.
+        A column (or matrix) that is all zero stays zero.
+
+    Returns
+    -------
+    ndarray, shape (n_bins, n_channels)
+    """
+    v = np.asarray(values, dtype=np.float64)
+    if method == "none":
+        return v.copy()
+    if method == "per_channel_max":
+        peak = v.max(axis=0, keepdims=True)
+        return np.divide(v, peak, out=np.zeros_like(v), where=peak > 0)
+    if method == "matrix_max":
+        peak = v.max()
+        return v / peak if peak > 0 else np.zeros_like(v)
+    if method == "log10_standardised":
+        peak = v.max(axis=0, keepdims=True)
+        rel = np.divide(v, peak, out=np.ones_like(v), where=peak > 0)
+        logv = np.log10(np.maximum(rel, _LOG_FLOOR))
+        mu = logv.mean(axis=0, keepdims=True)
+        sd = logv.std(axis=0, keepdims=True)
+        return np.divide(logv - mu, sd, out=np.zeros_like(v), where=sd > 0)
+    raise ValueError(f"method = {method!r}; expected one of {NORMALISATIONS}")
+
+
+def binned_psd(
+    acc: np.ndarray,
+    fs_hz: float,
+    cfg: FeatureConfig | Mapping = FeatureConfig(),
+    channels: Sequence[str] | None = None,
+    normalise: bool = True,
+) -> BinnedPSD:
+    """Features of one record: Welch PSD per channel, 0.22 Hz bins up to 20.02 Hz, normalised.
+
+    Parameters
+    ----------
+    acc : ndarray, shape (n,) or (n, n_channels)
+        Uniformly sampled accelerations [m/s^2] (one section or window of a run).
+    fs_hz : float
+        Sampling rate [Hz]; must be >= 2 * n_bins * bin_width (40.04 Hz for the study).
+    cfg : FeatureConfig or mapping
+        Features config (bins, Welch settings, normalisation, ``min_record_s``).
+    channels : sequence of str, optional
+        Column names; default :data:`CHANNELS` for 36 columns, else ``ch0, ch1, ...``.
+    normalise : bool
+        Apply ``cfg.normalisation`` (default); ``False`` keeps physical units.
+
+    Returns
+    -------
+    BinnedPSD
+        ``values`` of shape (n_bins, n_channels) = (91, 36) for a run.
+
+    Raises
+    ------
+    ValueError
+        Record shorter than ``cfg.min_record_s``, non-finite values, sampling rate too low,
+        or wrong channel count.
+
+    Examples
+    --------
+    >>> fs = 200.0; t = np.arange(int(60 * fs)) / fs
+    >>> b = binned_psd(np.sin(2 * np.pi * 7.0 * t), fs, normalise=False)
+    >>> int(np.argmax(b.values[:, 0])), round(float(b.values[:, 0].sum() * 0.22), 3)
+    (31, 0.5)
+    """
+    cfg = FeatureConfig.from_mapping(cfg)
+    x = np.asarray(acc, dtype=np.float64)
+    x = x[:, None] if x.ndim == 1 else x
+    if x.ndim != 2:
+        raise ValueError(f"acc has shape {np.shape(acc)}; expected (n,) or (n, n_channels)")
+    if not fs_hz > 0:
+        raise ValueError(f"fs_hz = {fs_hz!r}; expected > 0")
+    if fs_hz / 2 < cfg.n_bins * cfg.bin_width_hz - 1e-9:
+        raise ValueError(
+            f"fs_hz = {fs_hz}: Nyquist {fs_hz / 2} Hz is below the last bin edge "
+            f"{cfg.n_bins * cfg.bin_width_hz:.2f} Hz"
+        )
+    n = x.shape[0]
+    if n < cfg.min_record_s * fs_hz - 1e-6:
+        raise ValueError(
+            f"acc has {n} samples = {n / fs_hz:.3f} s; expected >= min_record_s = "
+            f"{cfg.min_record_s} s"
+        )
+    if not np.all(np.isfinite(x)):
+        raise ValueError("acc holds NaN or inf")
+    if channels is None:
+        n_ch = x.shape[1]
+        channels = CHANNELS if n_ch == len(CHANNELS) else tuple(f"ch{i}" for i in range(n_ch))
+    channels = tuple(str(c) for c in channels)
+    if len(channels) != x.shape[1]:
+        raise ValueError(f"channels has {len(channels)} names for {x.shape[1]} columns of acc")
+    freqs, psd, info = welch_psd(x, fs_hz, cfg.welch, cfg.bin_width_hz,
+                                 max_freq_hz=(cfg.n_bins + 0.5) * cfg.bin_width_hz)
+    values = bin_psd(freqs, psd, cfg.bin_width_hz, cfg.n_bins)
+    method = cfg.normalisation if normalise else "none"
+    return BinnedPSD(
+        values=normalise_psd(values, method),
+        freqs_hz=bin_centres_hz(cfg.bin_width_hz, cfg.n_bins),
+        channels=channels,
+        normalisation=method,
+        resolution_hz=float(info["resolution_hz"]),
+        nperseg=int(info["nperseg"]),
+        nfft=int(info["nfft"]),
+        n_segments=int(info["n_segments"]),
+        n_samples=n,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Sections and windows of a run
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AnalysisWindow:
+    """A stretch of track analysed as one sample.
+
+    Attributes
+    ----------
+    section : int
+        Track section number.
+    window : int
+        Window index within the section (0 for the study's whole-section windows).
+    start_m, end_m : float
+        Nominal bounds [m], half-open ``[start_m, end_m)``.
+    """
+
+    section: int
+    window: int
+    start_m: float
+    end_m: float
+
+
+def analysis_windows(
+    sections: Sequence[tuple[int, float, float]], windows: WindowSettings = WindowSettings(),
+    numbers: Sequence[int] | None = None,
+) -> list[AnalysisWindow]:
+    """Cut track sections into analysis windows.
+
+    Parameters
+    ----------
+    sections : sequence of (number, start_m, end_m)
+        Half-open section bounds [m].
+    windows : WindowSettings
+        ``length_m = None``: one window per section. Else windows of ``length_m`` every
+        ``length_m * (1 - overlap)``, as many as fit, centred in the section; a section
+        shorter than ``length_m`` is one window.
+    numbers : sequence of int, optional
+        Only these sections (all given ones must exist).
+
+    Returns
+    -------
+    list of AnalysisWindow
+        Ordered by section number, then window.
+
+    Raises
+    ------
+    ValueError
+        A requested section number is not among ``sections``.
+    """
+    secs = sorted((int(n), float(a), float(b)) for n, a, b in sections)
+    if numbers is not None:
+        known = {s[0] for s in secs}
+        missing = sorted(set(int(k) for k in numbers) - known)
+        if missing:
+            raise ValueError(
+                f"sections = {missing} are not among the run's sections {sorted(known)}"
+            )
+        secs = [s for s in secs if s[0] in set(int(k) for k in numbers)]
+    out = []
+    for number, start, end in secs:
+        length = end - start
+        L = windows.length_m
+        if L is None or length <= L:
+            out.append(AnalysisWindow(number, 0, start, end))
+            continue
+        hop = L * (1.0 - windows.overlap)
+        n_win = int(math.floor((length - L) / hop + 1e-9)) + 1
+        offset = (length - L - (n_win - 1) * hop) / 2.0
+        for j in range(n_win):
+            a = start + offset + j * hop
+            out.append(AnalysisWindow(number, j, a, a + L))
+    return out
+
+
+_META_RESERVED = {"run_id", "campaign", "scenario", "category", "damper_fractions", "speed_kmh",
+                  "seed", "sections", "fs_hz", "run_format"}
+
+
+def _scalar_meta(meta: Mapping) -> dict[str, Any]:
+    """Scalar meta entries as table columns; one level of mappings flattened as ``key_sub``.
+
+    ``None`` values are left out, so e.g. ``sensor_noise: null`` adds no column and
+    ``sensor_noise: {std_ms2: 0.05}`` adds ``sensor_noise_std_ms2``.
+    """
+    scalar = (bool, int, float, str)
+    out = {}
+    for k, v in sorted(meta.items()):
+        if k in _META_RESERVED or v is None:
+            continue
+        if isinstance(v, scalar):
+            out[k] = v
+        elif isinstance(v, Mapping):
+            out.update({f"{k}_{kk}": vv for kk, vv in sorted(v.items()) if isinstance(vv, scalar)})
+    return out
+
+
+def run_features(record: RunRecord, cfg: FeatureConfig | Mapping) -> tuple[np.ndarray, list[dict]]:
+    """Features and table rows for every analysis window of one run.
+
+    Parameters
+    ----------
+    record : RunRecord
+        A run read by :func:`damperml.data.read_run`.
+    cfg : FeatureConfig or mapping
+
+    Returns
+    -------
+    X : ndarray, shape (n_windows, n_bins, 36), float64
+        Normalised binned PSDs.
+    rows : list of dict
+        One per window: ``run_id, run_hash, campaign, scenario, category, speed_kmh, seed,
+        section, window, start_m, end_m, n_samples, resolution_hz, fault_1L .. fault_4R``
+        and every other scalar entry of the run's meta (e.g. ``payload_factor``, ``track``;
+        one level of nested mappings flattened: ``sensor_noise_std_ms2``).
+
+    Notes
+    -----
+    A window is clipped to the distance the run covers; a window with less than
+    ``min_record_s`` of data (a run that stops early) is skipped and logged.
+    """
+    cfg = FeatureConfig.from_mapping(cfg)
+    meta = record.meta
+    fs = record.fs_hz
+    d = record.distance_m
+    fractions = dict(meta.get("damper_fractions") or {})
+    unknown = set(fractions) - set(DAMPERS)
+    if unknown:
+        raise ValueError(
+            f"run {record.run_id!r}: damper_fractions has unknown dampers {sorted(unknown)}"
+        )
+    base = {
+        "run_id": record.run_id,
+        "run_hash": record.content_hash,
+        "campaign": str(meta["campaign"]),
+        "scenario": str(meta["scenario"]),
+        "category": int(meta["category"]),
+        "speed_kmh": float(meta["speed_kmh"]),
+        "seed": int(meta["seed"]),
+    }
+    faults = {f"fault_{k}": float(fractions.get(k, 1.0)) for k in DAMPERS}
+    extras = _scalar_meta(meta)
+    Xs, rows = [], []
+    for w in analysis_windows(record.sections, cfg.windows, cfg.sections):
+        i0, i1 = np.searchsorted(d, [w.start_m, w.end_m], side="left")
+        if i1 - i0 < cfg.min_record_s * fs - 1e-6:
+            log.warning("run %s: section %d window %d [%.1f, %.1f) m has %d samples "
+                        "(< %.1f s): skipped", record.run_id, w.section, w.window, w.start_m,
+                        w.end_m, i1 - i0, cfg.min_record_s)
+            continue
+        b = binned_psd(record.acc[i0:i1], fs, cfg, channels=record.channels)
+        Xs.append(b.values)
+        rows.append({**base, "section": w.section, "window": w.window,
+                     "start_m": float(d[i0]), "end_m": float(d[i1 - 1]),
+                     "n_samples": int(i1 - i0), "resolution_hz": b.resolution_hz,
+                     **faults, **extras})
+    n_ch = len(record.channels)
+    X = np.stack(Xs) if Xs else np.zeros((0, cfg.n_bins, n_ch))
+    return X, rows

@@ -1,0 +1,302 @@
+"""Run files and feature datasets: format, reproducibility, verification, splits, loaders."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from damperml.channels import CHANNELS
+from damperml.data import (
+    TABLE_REQUIRED,
+    DatasetError,
+    FeatureDataset,
+    RunFileError,
+    _content_hash,
+    build_dataset,
+    load_dataset,
+    make_dataloader,
+    make_synthetic_dataset,
+    make_synthetic_run,
+    read_run,
+    run_input_hash,
+    split_dataset,
+    write_run,
+)
+from damperml.features import binned_psd
+
+STUDY_SPLIT = {"train": {"sections": [1, 2, 3, 4]}, "val": {"sections": [6]},
+               "test": {"sections": [5]}}
+
+
+def _write_campaign(raw_dir, seeds=(0,), speeds=(100.0, 160.0)):
+    paths = []
+    for scenario, category, fractions in (("Sc1", 0, {}), ("Sc7", 3, {"1L": 0.1, "1R": 0.1})):
+        for speed in speeds:
+            for seed in seeds:
+                run_id = f"{scenario}-v{int(speed)}-s{seed}"
+                arrays, meta = make_synthetic_run(run_id, scenario=scenario, category=category,
+                                                  damper_fractions=fractions, speed_kmh=speed,
+                                                  seed=seed)
+                paths.append(write_run(raw_dir / f"{run_id}.npz", arrays, meta))
+    return paths
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    return _write_campaign(tmp_path_factory.mktemp("raw"), seeds=(0, 7))
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(campaign, tmp_path_factory):
+    out = tmp_path_factory.mktemp("features")
+    build_dataset(campaign, {}, "v1", out)
+    return out
+
+
+# -- run files ---------------------------------------------------------------------------------
+
+
+def test_run_round_trip_and_identical_bytes(tmp_path):
+    arrays, meta = make_synthetic_run("r", speed_kmh=160.0)
+    arrays["wheel_force_y_N"] = np.ones((arrays["time_s"].size, 8))
+    p1 = write_run(tmp_path / "a" / "r.npz", arrays, meta)
+    p2 = write_run(tmp_path / "b" / "r.npz", arrays, meta)
+    assert p1.read_bytes() == p2.read_bytes()  # no timestamps in the zip
+    assert [p.name for p in p1.parent.iterdir()] == ["r.npz"]  # no temp file left
+    rec = read_run(p1)
+    np.testing.assert_array_equal(rec.acc, arrays["acc"])
+    assert rec.acc.dtype == np.float64 and rec.channels == CHANNELS
+    assert rec.extra["wheel_force_y_N"].shape == (arrays["time_s"].size, 8)
+    assert rec.meta["run_id"] == "r" and rec.fs_hz == 200.0 and len(rec.sections) == 6
+    assert rec.content_hash == read_run(p2).content_hash
+    arrays["acc"] = arrays["acc"].copy()
+    arrays["acc"][5, 3] += 1e-9
+    assert read_run(write_run(tmp_path / "c.npz", arrays, meta)).content_hash != rec.content_hash
+
+
+def test_run_input_hash_is_stable_and_order_free():
+    a = {"scenario": "Sc4", "speed_kmh": 160.0, "faults": {"1L": 0.1}, "seeds": (1, 2)}
+    b = {"seeds": [1, 2], "faults": {"1L": np.float64(0.1)}, "speed_kmh": 160.0, "scenario": "Sc4"}
+    assert run_input_hash(a) == run_input_hash(b)
+    assert len(run_input_hash(a)) == 64
+    assert run_input_hash(a) != run_input_hash({**a, "speed_kmh": 100.0})
+    with pytest.raises(ValueError, match="not JSON"):
+        run_input_hash({"x": object()})
+    with pytest.raises(ValueError):
+        run_input_hash({"x": float("nan")})
+
+
+def test_write_run_rejects_bad_arrays(tmp_path):
+    arrays, meta = make_synthetic_run("r")
+    with pytest.raises(ValueError, match="acc has shape"):
+        write_run(tmp_path / "r.npz", {**arrays, "acc": arrays["acc"][:, :35]}, meta)
+    with pytest.raises(ValueError, match="meta lacks"):
+        write_run(tmp_path / "r.npz", arrays, {k: v for k, v in meta.items() if k != "fs_hz"})
+    with pytest.raises(ValueError, match="uniformly"):
+        t = arrays["time_s"].copy()
+        t[10:] += 0.001
+        write_run(tmp_path / "r.npz", {**arrays, "time_s": t}, meta)
+    with pytest.raises(ValueError, match="channels differ"):
+        write_run(tmp_path / "r.npz", {**arrays, "channels": np.array(CHANNELS[::-1])}, meta)
+    assert not list(tmp_path.iterdir())
+
+
+def test_read_run_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        read_run(tmp_path / "missing.npz")
+    arrays, meta = make_synthetic_run("r")
+    good = write_run(tmp_path / "r.npz", arrays, meta).read_bytes()
+    (tmp_path / "cut.npz").write_bytes(good[: len(good) // 2])
+    with pytest.raises(RunFileError, match="truncated"):
+        read_run(tmp_path / "cut.npz")
+    # a file written by other means with a renamed channel
+    channels = list(CHANNELS)
+    channels[4] = "axlebox_9X_z"
+    np.savez(tmp_path / "bad.npz", time_s=arrays["time_s"], distance_m=arrays["distance_m"],
+             acc=arrays["acc"], channels=np.array(channels), meta_json=np.array(json.dumps(meta)))
+    with pytest.raises(RunFileError, match="axlebox_9X_z"):
+        read_run(tmp_path / "bad.npz")
+    np.savez(tmp_path / "short.npz", time_s=arrays["time_s"], distance_m=arrays["distance_m"][:-1],
+             acc=arrays["acc"], channels=np.array(CHANNELS), meta_json=np.array(json.dumps(meta)))
+    with pytest.raises(RunFileError, match="distance_m has shape"):
+        read_run(tmp_path / "short.npz")
+
+
+# -- datasets ------------------------------------------------------------------------------------
+
+
+def test_dataset_layout_and_content(dataset_dir, campaign):
+    ds = load_dataset(dataset_dir, "v1")
+    assert ds.X.shape == (len(campaign) * 6, 91, 36) and ds.X.dtype == np.float32
+    assert len(ds) == len(campaign) * 6
+    assert set(TABLE_REQUIRED) <= set(ds.table.columns)
+    assert ds.channels == CHANNELS and ds.freqs_hz.shape == (91,)
+    assert sorted(ds.table["section"].unique()) == [1, 2, 3, 4, 5, 6]
+    manifest = json.loads((dataset_dir / "v1" / "manifest.json").read_text())
+    assert len(manifest["source_runs"]) == len(campaign)
+    assert manifest["features_config"]["normalisation"] == "per_channel_max"
+    # a row is the features of its run's section
+    row = ds.table.iloc[9]
+    rec = read_run(next(p for p in campaign if p.stem == row["run_id"]))
+    sec = dict((n, (a, b)) for n, a, b in rec.sections)[row["section"]]
+    sel = (rec.distance_m >= sec[0]) & (rec.distance_m < sec[1])
+    np.testing.assert_allclose(ds.X[9], binned_psd(rec.acc[sel], rec.fs_hz).values, rtol=1e-6)
+    assert row["run_hash"] == rec.content_hash
+    assert row["fault_1L"] == rec.meta["damper_fractions"].get("1L", 1.0)
+
+
+def test_same_inputs_give_bit_identical_datasets(campaign, dataset_dir, tmp_path):
+    out = build_dataset(list(reversed(campaign)), {}, "v1", tmp_path)
+    for name in ("X.npy", "table.csv", "manifest.json"):
+        assert (out / name).read_bytes() == (dataset_dir / "v1" / name).read_bytes()
+
+
+def test_existing_version_is_skipped_or_refused(campaign, tmp_path):
+    out = build_dataset(campaign, {}, "v1", tmp_path)
+    mtime = (out / "X.npy").stat().st_mtime_ns
+    assert build_dataset(campaign, {}, "v1", tmp_path) == out  # identical: skipped
+    assert (out / "X.npy").stat().st_mtime_ns == mtime
+    with pytest.raises(FileExistsError, match="new version"):
+        build_dataset(campaign, {"normalisation": "matrix_max"}, "v1", tmp_path)
+    with pytest.raises(FileExistsError):
+        build_dataset(campaign[:2], {}, "v1", tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["v1"]  # no temp dir left
+    with pytest.raises(ValueError, match="version"):
+        build_dataset(campaign, {}, "../v2", tmp_path)
+
+
+def _copy_dataset(src, dst):
+    dst.mkdir()
+    for name in ("X.npy", "table.csv", "manifest.json"):
+        (dst / name).write_bytes((src / name).read_bytes())
+    return dst
+
+
+def _rewrite(ds_dir, X=None, table=None, **manifest_changes):
+    """Rewrite files and keep the manifest's hashes consistent (a buggy writer, not damage)."""
+    import hashlib
+    import io
+
+    m = json.loads((ds_dir / "manifest.json").read_text())
+    if X is not None:
+        buf = io.BytesIO()
+        np.save(buf, X)
+        (ds_dir / "X.npy").write_bytes(buf.getvalue())
+    if table is not None:
+        (ds_dir / "table.csv").write_bytes(table.to_csv(index=False, lineterminator="\n").encode())
+    for name, key in (("X.npy", "x"), ("table.csv", "table")):
+        data = (ds_dir / name).read_bytes()
+        m[f"{key}_sha256"], m[f"{key}_bytes"] = hashlib.sha256(data).hexdigest(), len(data)
+    m.update(manifest_changes)
+    m["content_hash"] = _content_hash(m)
+    (ds_dir / "manifest.json").write_text(json.dumps(m))
+
+
+def test_load_errors(dataset_dir, tmp_path):
+    src = dataset_dir / "v1"
+    with pytest.raises(FileNotFoundError, match=r"available: \['v1'\]"):
+        load_dataset(dataset_dir, "v9")
+    d = _copy_dataset(src, tmp_path / "cut")
+    data = (d / "X.npy").read_bytes()
+    (d / "X.npy").write_bytes(data[:-100])
+    with pytest.raises(DatasetError, match="truncated"):
+        load_dataset(tmp_path, "cut")
+    d = _copy_dataset(src, tmp_path / "edited")
+    text = (d / "table.csv").read_text().replace(",Sc7,", ",Sc8,", 1)
+    (d / "table.csv").write_text(text)
+    with pytest.raises(DatasetError, match="modified"):
+        load_dataset(tmp_path, "edited")
+    X = np.load(src / "X.npy")
+    table = pd.read_csv(src / "table.csv")
+    d = _copy_dataset(src, tmp_path / "rows")
+    _rewrite(d, table=table.iloc[:-1])
+    with pytest.raises(DatasetError, match="rows mismatch"):
+        load_dataset(tmp_path, "rows")
+    d = _copy_dataset(src, tmp_path / "bins")
+    _rewrite(d, X=X[:, :90])
+    with pytest.raises(DatasetError, match="90 bins"):
+        load_dataset(tmp_path, "bins")
+    d = _copy_dataset(src, tmp_path / "chans")
+    _rewrite(d, channels=list(CHANNELS[:-1]) + ["carbody_3_y"])
+    with pytest.raises(DatasetError, match="carbody_3_y"):
+        load_dataset(tmp_path, "chans")
+    d = _copy_dataset(src, tmp_path / "hash")
+    m = json.loads((d / "manifest.json").read_text())
+    m["features_config"]["normalisation"] = "none"
+    (d / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match="content_hash"):
+        load_dataset(tmp_path, "hash")
+
+
+def test_study_split_has_no_section_leak(dataset_dir):
+    ds = load_dataset(dataset_dir, "v1")
+    parts = split_dataset(ds, STUDY_SPLIT)
+    assert list(parts) == ["train", "val", "test"]
+    sections = {k: set(v.table["section"]) for k, v in parts.items()}
+    assert sections == {"train": {1, 2, 3, 4}, "val": {6}, "test": {5}}
+    samples = [set(v.table["sample"]) for v in parts.values()]
+    assert not (samples[0] & samples[1] or samples[0] & samples[2] or samples[1] & samples[2])
+    assert sum(len(v) for v in parts.values()) == len(ds)
+    # rows of a subset are the parent's rows
+    test = parts["test"]
+    np.testing.assert_array_equal(test.X, ds.X[test.table["sample"].to_numpy()])
+    assert test.content_hash != ds.content_hash
+    with pytest.raises(ValueError, match="section 5 is in both"):
+        split_dataset(ds, {"train": {"sections": [1, 5]}, "test": {"sections": [5]}})
+    with pytest.raises(ValueError, match="selects no sample"):
+        split_dataset(ds, {"train": {"sections": [1]}, "test": {"sections": [5], "seeds": [100]}})
+    with pytest.raises(ValueError, match="unknown keys"):
+        split_dataset(ds, {"train": {"sections": [1], "seed": [0]}})
+
+
+def test_split_filters_seeds_and_speeds(dataset_dir):
+    ds = load_dataset(dataset_dir, "v1")
+    parts = split_dataset(ds, {"train": {"sections": [1, 2, 3, 4], "seeds": [0]},
+                               "test": {"sections": [5], "seeds": [7],
+                                        "speed_kmh_range": [150, 170]}})
+    assert set(parts["train"].table["seed"]) == {0}
+    assert set(parts["test"].table["seed"]) == {7}
+    assert set(parts["test"].table["speed_kmh"]) == {160.0}
+
+
+def test_numpy_and_torch_views(dataset_dir):
+    ds = load_dataset(dataset_dir, "v1")
+    X, y = ds.to_numpy()
+    assert X.shape == (len(ds), 91 * 36) and X.dtype == np.float32 and y.dtype == np.int64
+    np.testing.assert_array_equal(X[3].reshape(91, 36), ds.X[3])
+    assert set(y) == {0, 3}
+    from damperml.data import TorchFeatureDataset
+
+    tds = TorchFeatureDataset(ds)
+    assert isinstance(tds, torch.utils.data.Dataset) and len(tds) == len(ds)
+    x0, y0 = tds[0]
+    assert x0.shape == (91, 36) and x0.dtype == torch.float32 and y0.dtype == torch.int64
+    order = [torch.cat([b[1] for b in make_dataloader(ds, 5, True, seed=3)]) for _ in range(2)]
+    assert torch.equal(order[0], order[1])  # same seed, same order
+    assert sorted(order[0].tolist()) == sorted(y.tolist())
+    xb, yb = next(iter(make_dataloader(tds, 4, False, seed=0)))
+    assert xb.shape == (4, 91, 36) and torch.equal(yb, torch.from_numpy(y[:4]))
+
+
+def test_synthetic_dataset_fixture_is_complete_deterministic_and_learnable():
+    ds = make_synthetic_dataset(n_per_class=2, seed=1)
+    assert isinstance(ds, FeatureDataset) and len(ds) == 5 * 6 * 2 * 2
+    assert ds.X.shape[1:] == (91, 36) and ds.X.dtype == np.float32
+    assert set(TABLE_REQUIRED) <= set(ds.table.columns)
+    assert sorted(ds.table["section"].unique()) == [1, 2, 3, 4, 5, 6]
+    assert sorted(ds.table["speed_kmh"].unique()) == [100.0, 160.0]
+    assert sorted(ds.table["category"].unique()) == [0, 1, 2, 3, 4]
+    again = make_synthetic_dataset(n_per_class=2, seed=1)
+    assert again.content_hash == ds.content_hash and np.array_equal(again.X, ds.X)
+    assert make_synthetic_dataset(n_per_class=2, seed=2).content_hash != ds.content_hash
+    # nearest class centroid trained on sections 1-4 grades section 5 well above chance (0.2)
+    parts = split_dataset(ds, STUDY_SPLIT)
+    Xtr, ytr = parts["train"].to_numpy()
+    Xte, yte = parts["test"].to_numpy()
+    centroids = np.stack([Xtr[ytr == c].mean(0) for c in range(5)])
+    pred = np.argmin(((Xte[:, None, :] - centroids[None]) ** 2).sum(-1), axis=1)
+    assert (pred == yte).mean() >= 0.8
