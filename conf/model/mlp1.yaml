@@ -1,1 +1,17 @@
-# placeholder: the owner of this group replaces it
+# The study's 1-hidden-layer network (section 7.1, formula 16): 3276 inputs -> 1638 ReLU -> 5
+# softmax, cross-entropy, SGD. Keras defaults of the study: SGD lr 0.01, Glorot-uniform weights.
+_target_: damperml.models.TorchClassifier
+name: mlp1
+net:
+  _target_: damperml.models.MLP
+  input_shape: [91, 36]    # bins x channels (0.22 Hz bins up to 20 Hz, 36 channels)
+  hidden: [1638]
+  activation: ReLU
+  dropout: 0.0
+  init: glorot_uniform
+  standardize: false       # the study feeds its normalised PSDs as they are
+optimizer:
+  _target_: torch.optim.SGD
+  _partial_: true
+  lr: 0.01
+  momentum: 0.0

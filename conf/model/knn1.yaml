@@ -1,0 +1,9 @@
+# Baseline: 1-nearest-neighbour on the standardised 3276 inputs.
+_target_: damperml.models.SklearnClassifier
+name: knn1
+standardize: true
+input_shape: [91, 36]
+estimator:
+  _target_: sklearn.neighbors.KNeighborsClassifier
+  n_neighbors: 1
+param_grid: null

@@ -1,0 +1,11 @@
+# Baseline: multinomial logistic regression on the standardised 3276 inputs; C picked on validation.
+_target_: damperml.models.SklearnClassifier
+name: logreg
+standardize: true
+input_shape: [91, 36]
+estimator:
+  _target_: sklearn.linear_model.LogisticRegression
+  C: 0.1
+  max_iter: 2000
+param_grid:
+  C: [0.01, 0.1, 1.0]

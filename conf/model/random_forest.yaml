@@ -1,0 +1,11 @@
+# Baseline: random forest on the 3276 inputs (scale-free, no standardisation needed).
+_target_: damperml.models.SklearnClassifier
+name: random_forest
+standardize: false
+input_shape: [91, 36]
+estimator:
+  _target_: sklearn.ensemble.RandomForestClassifier
+  n_estimators: 200
+  n_jobs: 1
+param_grid:
+  max_features: [sqrt, 0.1]

@@ -1,0 +1,11 @@
+# Baseline: linear support-vector machine on the standardised 3276 inputs; C picked on validation.
+_target_: damperml.models.SklearnClassifier
+name: svm_linear
+standardize: true
+input_shape: [91, 36]
+estimator:
+  _target_: sklearn.svm.LinearSVC
+  C: 0.1
+  max_iter: 5000
+param_grid:
+  C: [0.001, 0.01, 0.1, 1.0]

@@ -1,0 +1,772 @@
+"""Condition classifiers behind one interface (section 7.1 of the damper study).
+
+The study's networks (section 7.1, formula 16) are multilayer perceptrons on the flattened
+91 x 36 = 3276 PSD inputs with 1, 2 or 3 hidden layers of 1638, 410 and 68 ReLU units (formula
+17), a softmax output over the five condition categories of Tab. 6 (formula 18), cross-entropy
+loss and stochastic gradient descent (formula 19). Beyond the study: a 1-D CNN over frequency
+with the 36 channels as input channels (its proposed future work) and scikit-learn baselines.
+
+Every classifier follows the :class:`Classifier` protocol, so an experiment swaps them by
+config alone (``model=mlp1|mlp2|mlp3|cnn1d|svm_linear|knn1|logreg|random_forest``): each
+``conf/model/*.yaml`` names its class with ``_target_`` and is built with
+``hydra.utils.instantiate``; this module holds no registry of model names.
+
+All models take samples shaped like a :class:`damperml.data.FeatureDataset` (``X`` of shape
+``(N, n_bins, n_channels)``, float32) and return probabilities of shape ``(N, 5)``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import random
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import torch
+from torch import nn
+
+from damperml.scenarios import CATEGORY_LABELS
+
+N_CLASSES: int = len(CATEGORY_LABELS)
+STUDY_INPUT_SHAPE: tuple[int, int] = (91, 36)
+"""Bins x channels of one PSD matrix (section 7.1)."""
+STUDY_HIDDEN: tuple[int, int, int] = (1638, 410, 68)
+"""Hidden layer sizes of formula (16): 3276 / 2, 3276 / 8, 3276 / 48 (rounded)."""
+
+EpochCallback = Callable[[int, Mapping[str, float]], None]
+
+
+class TrainingDivergedError(RuntimeError):
+    """The training loss became NaN or infinite."""
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python, NumPy and torch (CPU and CUDA) so a run is repeatable on CPU.
+
+    Parameters
+    ----------
+    seed : int
+    """
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+        raise ValueError(f"seed = {seed!r} must be an int")
+    random.seed(int(seed))
+    np.random.seed(int(seed) % 2**32)
+    torch.manual_seed(int(seed))
+    torch.cuda.manual_seed_all(int(seed))
+    torch.backends.cudnn.deterministic = True
+    torch.backends.cudnn.benchmark = False
+
+
+def resolve_device(device: str = "auto") -> torch.device:
+    """``"auto"`` -> CUDA when present, else CPU; any other value is passed to torch.
+
+    Raises
+    ------
+    ValueError
+        A CUDA device asked for where none is present, or an unknown device string.
+    """
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(f"trainer.device = {device!r} is not a torch device: {exc}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"trainer.device = {device!r} but CUDA is not available")
+    return dev
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """How to train (the ``trainer`` config group).
+
+    Parameters
+    ----------
+    epochs : int
+        Maximum number of passes over the training set (the study: 1000).
+    batch_size : int
+        Samples per gradient step (Keras' default 32 for the study).
+    early_stopping_patience : int or None
+        Stop after this many epochs without improvement of ``monitor``; None trains all epochs.
+    monitor : {"val_loss", "val_accuracy"}
+        Validation quantity for early stopping and for picking the best epoch.
+    min_delta : float
+        Smallest change of ``monitor`` that counts as an improvement.
+    restore_best : bool
+        Return the weights of the best validation epoch instead of the last.
+    seed : int
+        Seed of weight initialisation and batch order.
+    device : str
+        ``"auto"`` (CUDA when present, else CPU), ``"cpu"``, ``"cuda"``, ``"cuda:1"``...
+    """
+
+    epochs: int = 1000
+    batch_size: int = 32
+    early_stopping_patience: int | None = None
+    monitor: str = "val_loss"
+    min_delta: float = 0.0
+    restore_best: bool = False
+    seed: int = 0
+    device: str = "auto"
+
+    def __post_init__(self) -> None:
+        if int(self.epochs) < 1:
+            raise ValueError(f"trainer.epochs = {self.epochs!r} must be >= 1")
+        if int(self.batch_size) < 1:
+            raise ValueError(f"trainer.batch_size = {self.batch_size!r} must be >= 1")
+        if self.early_stopping_patience is not None and int(self.early_stopping_patience) < 1:
+            raise ValueError(
+                f"trainer.early_stopping_patience = {self.early_stopping_patience!r} "
+                "must be >= 1 or null"
+            )
+        if self.monitor not in ("val_loss", "val_accuracy"):
+            raise ValueError(
+                f"trainer.monitor = {self.monitor!r}; expected 'val_loss' or 'val_accuracy'"
+            )
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any], seed: int | None = None) -> FitSettings:
+        """Build from the ``trainer`` group; unknown keys raise ValueError naming them."""
+        cfg = dict(cfg)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(cfg) - known)
+        if unknown:
+            raise ValueError(f"trainer config has unknown key(s) {unknown}; known: {sorted(known)}")
+        if seed is not None:
+            cfg["seed"] = int(seed)
+        return cls(**cfg)
+
+
+@runtime_checkable
+class Classifier(Protocol):
+    """What every condition classifier offers.
+
+    Attributes
+    ----------
+    name : str
+        Short model name (``mlp1``, ``cnn1d``, ``svm_linear``...).
+    history : list of dict
+        One entry per epoch (torch) or per hyper-parameter candidate (scikit-learn) with
+        ``train_loss``, ``train_accuracy``, ``val_loss``, ``val_accuracy``.
+    """
+
+    name: str
+    history: list[dict[str, float]]
+
+    def check_input(self, ds) -> None:
+        """Raise ValueError naming both shapes if ``ds`` samples do not fit the model."""
+
+    def fit(self, train, val=None, *, settings: FitSettings, on_epoch: EpochCallback | None = None):
+        """Train on ``train``, using ``val`` for early stopping / selection; returns self."""
+
+    def predict_proba(self, ds) -> np.ndarray:
+        """Category probabilities, shape (N, 5)."""
+
+    def predict(self, ds) -> np.ndarray:
+        """Most probable category, shape (N,), int64."""
+
+    def log_model(self, name: str, registered_model_name: str | None, input_example: np.ndarray):
+        """Log to the active MLflow run (with signature and input example) and register."""
+
+
+def _labels(ds) -> np.ndarray:
+    y = np.array(ds.table["category"].to_numpy(), dtype=np.int64)  # a writable copy
+    bad = (y < 0) | (y >= N_CLASSES)
+    if bad.any():
+        raise ValueError(f"dataset holds categories outside 0..{N_CLASSES - 1}: {set(y[bad])}")
+    return y
+
+
+def _sample_shape_error(name: str, expected: Sequence[int], ds) -> ValueError:
+    got = tuple(np.asarray(ds.X).shape)
+    version = getattr(ds, "version", "?")
+    return ValueError(
+        f"model {name!r} expects samples of shape {tuple(expected)} (bins x channels) but "
+        f"dataset version {version!r} has X of shape {got}"
+    )
+
+
+# --------------------------------------------------------------------------- torch networks
+
+
+class TensorNet(nn.Module):
+    """Base of the torch networks: input ``(N, n_bins, n_channels)``, output logits ``(N, 5)``.
+
+    Holds an optional per-input standardisation (``in_mean``, ``in_scale`` buffers, identity by
+    default, set from the training set by :class:`TorchClassifier`), so a logged model carries
+    its own preprocessing.
+    """
+
+    def __init__(self, input_shape: Sequence[int], standardize: bool) -> None:
+        super().__init__()
+        shape = tuple(int(s) for s in input_shape)
+        if len(shape) != 2 or min(shape) < 1:
+            raise ValueError(f"input_shape = {input_shape!r}; expected [n_bins, n_channels] > 0")
+        self.input_shape = shape
+        self.standardize = bool(standardize)
+        self.register_buffer("in_mean", torch.zeros(shape))
+        self.register_buffer("in_scale", torch.ones(shape))
+
+    def set_standardization(self, x: torch.Tensor) -> None:
+        """Set mean and scale per input from training samples ``x`` (N, n_bins, n_channels)."""
+        if not self.standardize:
+            return
+        mean = x.mean(dim=0)
+        std = x.std(dim=0, unbiased=False)
+        self.in_mean.copy_(mean)
+        self.in_scale.copy_(torch.where(std > 1e-12, std, torch.ones_like(std)))
+
+    def _scaled(self, x: torch.Tensor) -> torch.Tensor:
+        if x.shape[1:] != self.in_mean.shape:
+            raise ValueError(
+                f"{type(self).__name__} expects input of shape (N, {self.input_shape[0]}, "
+                f"{self.input_shape[1]}), got {tuple(x.shape)}"
+            )
+        return (x - self.in_mean) / self.in_scale
+
+
+def _activation(name: str) -> nn.Module:
+    layer = getattr(nn, str(name), None)
+    if not (isinstance(layer, type) and issubclass(layer, nn.Module)):
+        raise ValueError(f"activation = {name!r} is not a torch.nn module (e.g. 'ReLU', 'Tanh')")
+    return layer()
+
+
+class MLP(TensorNet):
+    """Multilayer perceptron of section 7.1 on the flattened PSD matrix.
+
+    Parameters
+    ----------
+    input_shape : (int, int)
+        Bins x channels; 91 x 36 = 3276 inputs in the study.
+    hidden : sequence of int
+        Hidden layer sizes; the study's nets are ``[1638]``, ``[1638, 410]`` and
+        ``[1638, 410, 68]`` (formula 16).
+    n_classes : int
+        Output units (5 condition categories, Tab. 6); softmax is applied by the loss
+        (cross-entropy) and by :class:`ProbabilityModel`.
+    activation : str
+        A ``torch.nn`` activation class name; ``ReLU`` in the study (formula 17).
+    dropout : float
+        Dropout after each hidden activation (0 in the study).
+    init : {"glorot_uniform", "torch_default"}
+        Weight initialisation; Keras' Dense default (Glorot uniform, zero bias) matches the
+        study's Keras networks.
+    standardize : bool
+        Standardise each input with training-set mean and std (not in the study).
+    """
+
+    def __init__(
+        self,
+        input_shape: Sequence[int] = STUDY_INPUT_SHAPE,
+        hidden: Sequence[int] = STUDY_HIDDEN[:1],
+        n_classes: int = N_CLASSES,
+        activation: str = "ReLU",
+        dropout: float = 0.0,
+        init: str = "glorot_uniform",
+        standardize: bool = False,
+    ) -> None:
+        super().__init__(input_shape, standardize)
+        hidden = [int(h) for h in hidden]
+        if any(h < 1 for h in hidden):
+            raise ValueError(f"hidden = {hidden!r}: every layer needs >= 1 unit")
+        if not 0.0 <= float(dropout) < 1.0:
+            raise ValueError(f"dropout = {dropout!r} must be in [0, 1)")
+        if init not in ("glorot_uniform", "torch_default"):
+            raise ValueError(f"init = {init!r}; expected 'glorot_uniform' or 'torch_default'")
+        self.init = init
+        layers: list[nn.Module] = [nn.Flatten()]
+        width = math.prod(self.input_shape)
+        for h in hidden:
+            layers += [nn.Linear(width, h), _activation(activation)]
+            if dropout > 0:
+                layers.append(nn.Dropout(float(dropout)))
+            width = h
+        layers.append(nn.Linear(width, int(n_classes)))
+        self.layers = nn.Sequential(*layers)
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Re-draw all weights from the current torch RNG state."""
+        for m in self.layers:
+            if isinstance(m, nn.Linear):
+                if self.init == "glorot_uniform":
+                    nn.init.xavier_uniform_(m.weight)
+                    nn.init.zeros_(m.bias)
+                else:
+                    m.reset_parameters()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(self._scaled(x))
+
+
+class CNN1D(TensorNet):
+    """1-D convolutional network over frequency, the 36 channels as input channels.
+
+    The study proposes convolutional networks as future work (section 9). Convolution along
+    the frequency axis shares weights between neighbouring bins, so a resonance shifted by a
+    bin (a damper change moves a mode slightly) activates the same filter; the pooled feature
+    maps are flattened (not globally averaged) so the output layer still knows at which
+    frequency a pattern sits.
+
+    Parameters
+    ----------
+    input_shape : (int, int)
+        Bins x channels (91 x 36).
+    channels : sequence of int
+        Output channels of each convolution block (conv -> activation -> max-pool).
+    kernel_size : int
+        Kernel length in bins (one bin = 0.22 Hz).
+    pool : int
+        Max-pool factor after each block.
+    dropout : float
+        Dropout before the linear output layer.
+    activation : str
+        A ``torch.nn`` activation class name.
+    standardize : bool
+        Standardise each input with training-set mean and std.
+    """
+
+    def __init__(
+        self,
+        input_shape: Sequence[int] = STUDY_INPUT_SHAPE,
+        channels: Sequence[int] = (32, 64),
+        kernel_size: int = 5,
+        pool: int = 2,
+        dropout: float = 0.2,
+        n_classes: int = N_CLASSES,
+        activation: str = "ReLU",
+        standardize: bool = True,
+    ) -> None:
+        super().__init__(input_shape, standardize)
+        if int(kernel_size) < 1 or int(pool) < 1:
+            raise ValueError(f"kernel_size = {kernel_size!r} and pool = {pool!r} must be >= 1")
+        if not channels:
+            raise ValueError("channels must name at least one convolution block")
+        blocks: list[nn.Module] = []
+        c_in = self.input_shape[1]
+        length = self.input_shape[0]
+        for c in channels:
+            blocks += [
+                nn.Conv1d(c_in, int(c), int(kernel_size), padding=int(kernel_size) // 2),
+                _activation(activation),
+            ]
+            if pool > 1 and length // pool >= 1:
+                blocks.append(nn.MaxPool1d(int(pool)))
+                length //= pool
+            c_in = int(c)
+        # flatten, not global pooling: where along frequency a pattern sits tells the fault
+        self.features = nn.Sequential(*blocks, nn.Flatten())
+        self.head = nn.Sequential(
+            nn.Dropout(float(dropout)), nn.Linear(c_in * length, int(n_classes))
+        )
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Re-draw all weights from the current torch RNG state."""
+        for m in self.modules():
+            if isinstance(m, (nn.Conv1d, nn.Linear)):
+                m.reset_parameters()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        # (N, bins, channels) -> (N, channels, bins): convolve along frequency
+        return self.head(self.features(self._scaled(x).transpose(1, 2)))
+
+
+class ProbabilityModel(nn.Module):
+    """A trained :class:`TensorNet` followed by softmax (formula 18): what gets logged."""
+
+    def __init__(self, net: TensorNet) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.softmax(self.net(x), dim=1)
+
+
+class TorchClassifier:
+    """Train a :class:`TensorNet` with cross-entropy and a torch optimiser.
+
+    Parameters
+    ----------
+    net : TensorNet
+        The network (e.g. :class:`MLP`, :class:`CNN1D`).
+    optimizer : callable
+        ``optimizer(params) -> torch.optim.Optimizer``, e.g. a Hydra ``_partial_`` of
+        ``torch.optim.SGD`` with its ``lr`` (the study: SGD; Keras' default lr 0.01).
+    name : str
+        Short model name for runs and the registry.
+    """
+
+    def __init__(self, net: TensorNet, optimizer: Callable, name: str = "torch") -> None:
+        if not isinstance(net, TensorNet):
+            raise ValueError(f"net must be a damperml.models.TensorNet, got {type(net).__name__}")
+        if not callable(optimizer):
+            raise ValueError(f"optimizer must be callable(params), got {optimizer!r}")
+        self.net = net
+        self.optimizer = optimizer
+        self.name = str(name)
+        self.history: list[dict[str, float]] = []
+        self.best_epoch_: int | None = None
+        self.device_ = torch.device("cpu")
+
+    @property
+    def input_shape(self) -> tuple[int, int]:
+        return self.net.input_shape
+
+    def check_input(self, ds) -> None:
+        """Raise ValueError naming both shapes if ``ds`` samples do not fit the network."""
+        if tuple(np.asarray(ds.X).shape[1:]) != self.net.input_shape:
+            raise _sample_shape_error(self.name, self.net.input_shape, ds)
+
+    def _tensors(self, ds) -> tuple[torch.Tensor, torch.Tensor]:
+        self.check_input(ds)
+        x = torch.as_tensor(np.ascontiguousarray(ds.X, dtype=np.float32), device=self.device_)
+        y = torch.as_tensor(_labels(ds), device=self.device_)
+        return x, y
+
+    def _evaluate(self, x, y, loss_fn) -> tuple[float, float]:
+        self.net.eval()
+        with torch.no_grad():
+            logits = torch.cat([self.net(x[i : i + 4096]) for i in range(0, len(x), 4096)])
+            return float(loss_fn(logits, y)), float((logits.argmax(1) == y).float().mean())
+
+    def fit(self, train, val=None, *, settings: FitSettings, on_epoch: EpochCallback | None = None):
+        """Mini-batch training, one :data:`EpochCallback` call per epoch.
+
+        Parameters
+        ----------
+        train, val : FeatureDataset
+            Training and (optional) validation samples.
+        settings : FitSettings
+        on_epoch : callable, optional
+            ``on_epoch(epoch, metrics)`` after each epoch (1-based), metrics
+            ``train_loss``, ``train_accuracy`` and, with ``val``, ``val_loss``,
+            ``val_accuracy``.
+
+        Returns
+        -------
+        TorchClassifier
+            self
+
+        Raises
+        ------
+        TrainingDivergedError
+            The training loss became NaN or infinite.
+        """
+        if len(train) == 0:
+            raise ValueError("the training set is empty")
+        seed_everything(settings.seed)
+        self.device_ = resolve_device(settings.device)
+        self.net.reset_parameters()
+        self.net.to(self.device_)
+        x, y = self._tensors(train)
+        self.net.set_standardization(x)
+        xv, yv = self._tensors(val) if val is not None and len(val) else (None, None)
+        opt = self.optimizer(self.net.parameters())
+        loss_fn = nn.CrossEntropyLoss()
+        gen = torch.Generator().manual_seed(int(settings.seed))
+        best, best_state, since_best = math.inf, None, 0
+        sign = -1.0 if settings.monitor == "val_accuracy" else 1.0
+        self.history = []
+        for epoch in range(1, int(settings.epochs) + 1):
+            self.net.train()
+            order = torch.randperm(len(x), generator=gen).to(self.device_)
+            total, correct = 0.0, 0
+            for i in range(0, len(x), int(settings.batch_size)):
+                idx = order[i : i + int(settings.batch_size)]
+                opt.zero_grad(set_to_none=True)
+                logits = self.net(x[idx])
+                loss = loss_fn(logits, y[idx])
+                if not torch.isfinite(loss):
+                    raise TrainingDivergedError(
+                        f"model {self.name!r}: training loss became {loss.item()} at epoch {epoch}"
+                    )
+                loss.backward()
+                opt.step()
+                total += loss.item() * len(idx)
+                correct += int((logits.argmax(1) == y[idx]).sum())
+            metrics = {"train_loss": total / len(x), "train_accuracy": correct / len(x)}
+            if xv is not None:
+                metrics["val_loss"], metrics["val_accuracy"] = self._evaluate(xv, yv, loss_fn)
+                value = sign * metrics[settings.monitor]
+                if value < best - settings.min_delta:
+                    best, since_best, self.best_epoch_ = value, 0, epoch
+                    if settings.restore_best:
+                        best_state = copy.deepcopy(self.net.state_dict())
+                else:
+                    since_best += 1
+            self.history.append({"epoch": float(epoch), **metrics})
+            if on_epoch is not None:
+                on_epoch(epoch, metrics)
+            patience = settings.early_stopping_patience
+            if xv is not None and patience is not None and since_best >= int(patience):
+                break
+        if best_state is not None:
+            self.net.load_state_dict(best_state)
+        self.net.eval()
+        return self
+
+    def predict_proba(self, ds) -> np.ndarray:
+        """Softmax probabilities (formula 18), shape (N, 5), float64."""
+        self.check_input(ds)
+        x = torch.as_tensor(np.ascontiguousarray(ds.X, dtype=np.float32), device=self.device_)
+        self.net.eval()
+        with torch.no_grad():
+            out = [torch.softmax(self.net(x[i : i + 4096]), 1) for i in range(0, len(x), 4096)]
+        return torch.cat(out).double().cpu().numpy() if out else np.zeros((0, N_CLASSES))
+
+    def predict(self, ds) -> np.ndarray:
+        """Most probable category, shape (N,)."""
+        return self.predict_proba(ds).argmax(axis=1).astype(np.int64)
+
+    def log_model(self, name: str, registered_model_name: str | None, input_example: np.ndarray):
+        """Log the softmax model with ``mlflow.pytorch`` (input ``(N, bins, channels)``)."""
+        import mlflow
+        from mlflow.models import infer_signature
+
+        model = ProbabilityModel(copy.deepcopy(self.net).cpu()).eval()
+        example = np.ascontiguousarray(input_example, dtype=np.float32)
+        with torch.no_grad():
+            out = model(torch.as_tensor(example)).numpy()
+        return mlflow.pytorch.log_model(
+            model,
+            name=name,
+            signature=infer_signature(example, out),
+            input_example=example,
+            registered_model_name=registered_model_name,
+            pip_requirements=[f"torch=={torch.__version__.split('+')[0]}", "damperml"],
+        )
+
+
+# --------------------------------------------------------------------------- scikit-learn
+
+
+def proba_from_estimator(estimator, x_flat: np.ndarray) -> np.ndarray:
+    """Probabilities ``(N, 5)`` from a fitted scikit-learn estimator or pipeline.
+
+    Columns follow ``estimator.classes_`` mapped onto the five categories (a category absent
+    from training gets 0). Estimators without ``predict_proba`` (linear SVM) get the softmax
+    of their decision function: a score, not a calibrated probability.
+    """
+    classes = np.asarray(estimator.classes_, dtype=np.int64)
+    if hasattr(estimator, "predict_proba"):
+        p = np.asarray(estimator.predict_proba(x_flat), dtype=np.float64)
+    else:
+        d = np.asarray(estimator.decision_function(x_flat), dtype=np.float64)
+        if d.ndim == 1:  # binary problem: one score for classes_[1]
+            d = np.stack([-d, d], axis=1) / 2.0
+        d = d - d.max(axis=1, keepdims=True)
+        p = np.exp(d) / np.exp(d).sum(axis=1, keepdims=True)
+    out = np.zeros((len(x_flat), N_CLASSES))
+    out[:, classes] = p
+    return out
+
+
+class SklearnClassifier:
+    """A scikit-learn estimator on the flattened 3276 inputs behind :class:`Classifier`.
+
+    Parameters
+    ----------
+    estimator : sklearn estimator
+        Unfitted, e.g. ``LinearSVC``, ``KNeighborsClassifier(n_neighbors=1)``.
+    name : str
+        Short model name.
+    standardize : bool
+        Put a ``StandardScaler`` before the estimator (distances and margins need it).
+    param_grid : mapping of str to list, optional
+        Estimator parameters to select on the validation set (validation accuracy, ties to
+        the earlier candidate); the chosen one is kept (``best_params_``).
+    input_shape : (int, int)
+        Bins x channels the estimator is trained on.
+    """
+
+    def __init__(
+        self,
+        estimator,
+        name: str = "sklearn",
+        standardize: bool = True,
+        param_grid: Mapping[str, Sequence] | None = None,
+        input_shape: Sequence[int] = STUDY_INPUT_SHAPE,
+    ) -> None:
+        if not hasattr(estimator, "fit"):
+            raise ValueError(f"estimator must be a scikit-learn estimator, got {estimator!r}")
+        self.estimator = estimator
+        self.name = str(name)
+        self.standardize = bool(standardize)
+        self.param_grid = {k: list(v) for k, v in dict(param_grid or {}).items()}
+        self.input_shape = tuple(int(s) for s in input_shape)
+        self.history: list[dict[str, float]] = []
+        self.best_params_: dict[str, Any] = {}
+        self.pipeline_ = None
+
+    def check_input(self, ds) -> None:
+        """Raise ValueError naming both shapes if ``ds`` samples do not fit the estimator."""
+        if tuple(np.asarray(ds.X).shape[1:]) != self.input_shape:
+            raise _sample_shape_error(self.name, self.input_shape, ds)
+
+    def _flat(self, ds) -> np.ndarray:
+        self.check_input(ds)
+        x = np.asarray(ds.X, dtype=np.float32)
+        return x.reshape(len(x), -1)
+
+    def _make(self, params: Mapping[str, Any], seed: int):
+        from sklearn.base import clone
+        from sklearn.pipeline import Pipeline
+        from sklearn.preprocessing import StandardScaler
+
+        est = clone(self.estimator)
+        est.set_params(**params)
+        if "random_state" in est.get_params():
+            est.set_params(random_state=int(seed))
+        steps = [("scale", StandardScaler())] if self.standardize else []
+        return Pipeline([*steps, ("clf", est)])
+
+    def fit(self, train, val=None, *, settings: FitSettings, on_epoch: EpochCallback | None = None):
+        """Fit each ``param_grid`` candidate on ``train``, keep the best on ``val``.
+
+        ``on_epoch(k, metrics)`` is called once per candidate (k = 1, 2, ...).
+        """
+        from sklearn.model_selection import ParameterGrid
+
+        def log_loss(y_true, p, labels=None):  # cross-entropy [nats], as the torch models report
+            return -np.mean(np.log(np.clip(p[np.arange(len(y_true)), y_true], 1e-15, 1.0)))
+
+        if len(train) == 0:
+            raise ValueError("the training set is empty")
+        seed_everything(settings.seed)
+        x, y = self._flat(train), _labels(train)
+        have_val = val is not None and len(val) > 0
+        xv, yv = (self._flat(val), _labels(val)) if have_val else (None, None)
+        candidates = list(ParameterGrid(self.param_grid)) if self.param_grid else [{}]
+        if not have_val:
+            candidates = candidates[:1]
+        self.history, best = [], -math.inf
+        for k, params in enumerate(candidates, start=1):
+            pipe = self._make(params, settings.seed).fit(x, y)
+            p = proba_from_estimator(pipe, x)
+            metrics = {
+                "train_loss": float(log_loss(y, p, labels=range(N_CLASSES))),
+                "train_accuracy": float(np.mean(p.argmax(1) == y)),
+            }
+            if have_val:
+                pv = proba_from_estimator(pipe, xv)
+                metrics["val_loss"] = float(log_loss(yv, pv, labels=range(N_CLASSES)))
+                metrics["val_accuracy"] = float(np.mean(pv.argmax(1) == yv))
+            score = metrics.get("val_accuracy", 0.0)
+            if score > best:
+                best, self.pipeline_, self.best_params_ = score, pipe, dict(params)
+            self.history.append({"epoch": float(k), **metrics})
+            if on_epoch is not None:
+                on_epoch(k, metrics)
+        return self
+
+    def predict_proba(self, ds) -> np.ndarray:
+        """Probabilities, shape (N, 5); see :func:`proba_from_estimator`."""
+        if self.pipeline_ is None:
+            raise RuntimeError(f"model {self.name!r} is not fitted")
+        return proba_from_estimator(self.pipeline_, self._flat(ds))
+
+    def predict(self, ds) -> np.ndarray:
+        """Most probable category, shape (N,)."""
+        return self.predict_proba(ds).argmax(axis=1).astype(np.int64)
+
+    def log_model(self, name: str, registered_model_name: str | None, input_example: np.ndarray):
+        """Log the fitted pipeline with ``mlflow.sklearn`` (input ``(N, bins * channels)``)."""
+        import mlflow
+        import sklearn
+        from mlflow.models import infer_signature
+
+        example = np.asarray(input_example, dtype=np.float32).reshape(len(input_example), -1)
+        return mlflow.sklearn.log_model(
+            self.pipeline_,
+            name=name,
+            signature=infer_signature(example, proba_from_estimator(self.pipeline_, example)),
+            input_example=example,
+            registered_model_name=registered_model_name,
+            pip_requirements=[f"scikit-learn=={sklearn.__version__}"],
+        )
+
+
+# --------------------------------------------------------------------------- loading
+
+
+class LoadedModel:
+    """A model loaded back from MLflow (``runs:/<id>/model`` or ``models:/<name>/<version>``).
+
+    Parameters
+    ----------
+    model_uri : str
+
+    Raises
+    ------
+    ValueError
+        The URI names no model, or a flavour other than pytorch / sklearn.
+    """
+
+    def __init__(self, model_uri: str) -> None:
+        import mlflow
+        from mlflow.exceptions import MlflowException
+
+        try:
+            info = mlflow.models.get_model_info(model_uri)
+        except (MlflowException, OSError) as exc:
+            raise ValueError(f"model_uri = {model_uri!r} names no logged model: {exc}") from None
+        self.model_uri = model_uri
+        self.flavor = (
+            "pytorch"
+            if "pytorch" in info.flavors
+            else ("sklearn" if "sklearn" in info.flavors else None)
+        )
+        if self.flavor is None:
+            raise ValueError(
+                f"model_uri = {model_uri!r} has flavours {sorted(info.flavors)}; "
+                "expected pytorch or sklearn"
+            )
+        shape = None
+        if info.signature is not None and info.signature.inputs is not None:
+            spec = info.signature.inputs.inputs[0]
+            shape = tuple(int(s) for s in getattr(spec, "shape", ()) or ())[1:]
+        self.input_shape = shape
+        if self.flavor == "pytorch":
+            model = mlflow.pytorch.load_model(model_uri, map_location="cpu")
+            if hasattr(model, "module") and not isinstance(model, nn.Module):
+                model = model.module()  # a torch.export program
+            try:
+                model.eval()
+            except NotImplementedError:
+                pass  # MLflow's default "pt2" format: exported in eval mode, cannot switch
+            self.model = model
+        else:
+            self.model = mlflow.sklearn.load_model(model_uri)
+        self.name = model_uri
+
+    def check_input(self, ds) -> None:
+        """Raise ValueError if ``ds`` samples do not fit the logged signature."""
+        got = tuple(np.asarray(ds.X).shape[1:])
+        if self.input_shape is None:
+            return
+        want = self.input_shape
+        if (self.flavor == "pytorch" and got != want) or (
+            self.flavor == "sklearn" and (math.prod(got),) != want
+        ):
+            raise ValueError(
+                f"model {self.model_uri!r} expects samples of shape {want} but dataset version "
+                f"{getattr(ds, 'version', '?')!r} has X of shape {tuple(np.asarray(ds.X).shape)}"
+            )
+
+    def predict_proba(self, ds) -> np.ndarray:
+        """Probabilities, shape (N, 5)."""
+        self.check_input(ds)
+        x = np.ascontiguousarray(ds.X, dtype=np.float32)
+        if self.flavor == "sklearn":
+            return proba_from_estimator(self.model, x.reshape(len(x), -1))
+        with torch.no_grad():
+            return self.model(torch.as_tensor(x)).double().numpy()
+
+    def predict(self, ds) -> np.ndarray:
+        """Most probable category, shape (N,)."""
+        return self.predict_proba(ds).argmax(axis=1).astype(np.int64)

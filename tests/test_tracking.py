@@ -1,0 +1,209 @@
+"""MLflow tracking helpers (damperml.tracking) on a temporary SQLite store."""
+
+import hashlib
+import io
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+
+from damperml import data, tracking
+
+# ---------------------------------------------------------------- helpers shared with test_train_app
+
+
+def write_dataset(ds, features_dir, version):
+    """Save a FeatureDataset in the manifest format that data.load_dataset verifies."""
+    d = Path(features_dir) / version
+    d.mkdir(parents=True)
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(ds.X, dtype=np.float32), allow_pickle=False)
+    xb, tb = buf.getvalue(), data._table_bytes(ds.table)
+    (d / "X.npy").write_bytes(xb)
+    (d / "table.csv").write_bytes(tb)
+    m = {
+        "format": data.DATASET_FORMAT_VERSION,
+        "version": version,
+        "n_samples": len(ds),
+        "x_shape": list(ds.X.shape),
+        "x_dtype": "float32",
+        "x_sha256": hashlib.sha256(xb).hexdigest(),
+        "x_bytes": len(xb),
+        "table_sha256": hashlib.sha256(tb).hexdigest(),
+        "table_bytes": len(tb),
+        "freqs_hz": [float(f) for f in ds.freqs_hz],
+        "channels": list(ds.channels),
+        "features_config": {"test_fixture": version},
+    }
+    m["content_hash"] = data._content_hash(m)
+    (d / "manifest.json").write_text(json.dumps(m))
+    return d
+
+
+def sqlite_store(tmp_path_factory, target_dir):
+    """A fresh, already migrated SQLite store in ``target_dir`` (copy of a per-session one:
+    creating MLflow's tables takes seconds)."""
+    template = tmp_path_factory.getbasetemp() / "mlflow-template.db"
+    if not template.exists():
+        from mlflow.tracking import MlflowClient
+
+        MlflowClient(f"sqlite:///{template}").search_experiments()
+    target = Path(target_dir) / "mlflow.db"
+    shutil.copy(template, target)
+    return f"sqlite:///{target}"
+
+
+@pytest.fixture
+def store(tmp_path, tmp_path_factory, monkeypatch):
+    uri = sqlite_store(tmp_path_factory, tmp_path)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    monkeypatch.delenv(tracking.ENV_PARENT_RUN, raising=False)
+    return uri
+
+
+def _cfg(tmp_path):
+    return OmegaConf.create(
+        {
+            "paths": {"root_dir": str(tmp_path)},
+            "model": {"name": "toy", "lr": 0.1},
+            "tracking": {
+                "uri": "sqlite:////nonexistent/ignored.db",
+                "experiment_name": "unit",
+                "artifact_location": str(tmp_path / "artifacts"),
+                "metrics_flush_every": 2,
+            },
+        }
+    )
+
+
+# ---------------------------------------------------------------- tests
+
+
+def test_flatten_config_dotted_and_resolved():
+    cfg = OmegaConf.create(
+        {
+            "a": {"b": 1, "c": [1, 2], "d": "${a.b}"},
+            "hydra": {"x": 1},
+            "e": {},
+            "long": "x" * 7000,
+            "later": "${hydra:runtime.output_dir}",
+        }
+    )
+    flat = tracking.flatten_config(cfg)
+    assert flat["a.b"] == "1" and flat["a.c"] == "[1, 2]" and flat["a.d"] == "1"
+    assert "hydra.x" not in flat and flat["e"] == "{}"
+    assert len(flat["long"]) == tracking.MAX_PARAM_LENGTH
+    # outside a Hydra job the hydra resolver cannot run: the text is kept
+    assert flat["later"] == "${hydra:runtime.output_dir}"
+
+
+def test_tracking_uri_env_overrides_and_absolute(monkeypatch):
+    cfg = OmegaConf.create({"tracking": {"uri": "sqlite:////abs/store.db"}})
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    assert tracking.tracking_uri(cfg) == "sqlite:////abs/store.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:5000")
+    assert tracking.tracking_uri(cfg) == "http://127.0.0.1:5000"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "sqlite:///relative.db")
+    with pytest.raises(ValueError, match="absolute"):
+        tracking.tracking_uri(cfg)
+
+
+def test_unreachable_server_is_a_clear_error():
+    with pytest.raises(tracking.TrackingUnavailableError, match=r"127\.0\.0\.1:9.*unreachable"):
+        tracking.check_tracking_uri("http://127.0.0.1:9", timeout_s=2)
+    with pytest.raises(tracking.TrackingUnavailableError, match="/proc/nope"):
+        tracking.check_tracking_uri("sqlite:////proc/nope/mlflow.db")
+
+
+def test_run_logs_params_epochs_and_finishes(store, tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    with tracking.TrainingRun(_cfg(tmp_path), run_name="ok") as run:
+        for epoch in range(1, 6):  # flush every 2 epochs, the last one on exit
+            run.log_epoch(epoch, {"train_loss": 1.0 / epoch})
+        run.log_metrics({"test_accuracy": 0.5, "skipped": float("nan")})
+    client = MlflowClient(store)
+    r = client.get_run(run.run_id)
+    assert r.info.status == "FINISHED" and r.info.run_name == "ok"
+    assert (
+        r.data.params["model.lr"] == "0.1" and r.data.params["tracking.experiment_name"] == "unit"
+    )
+    hist = client.get_metric_history(run.run_id, "train_loss")
+    assert sorted((m.step, m.value) for m in hist) == [(e, 1.0 / e) for e in range(1, 6)]
+    assert "skipped" not in r.data.metrics and r.data.metrics["test_accuracy"] == 0.5
+    exp = client.get_experiment(r.info.experiment_id)
+    assert exp.name == "unit" and exp.artifact_location == (tmp_path / "artifacts").as_uri()
+    files = [f.path for f in client.list_artifacts(run.run_id, "config")]
+    assert files == ["config/resolved_config.yaml"]
+
+
+@pytest.mark.parametrize("exc", [ValueError("lr must be > 0"), KeyboardInterrupt()])
+def test_failed_run_marked_failed_with_reason(store, tmp_path, exc):
+    from mlflow.tracking import MlflowClient
+
+    holder = {}
+    with pytest.raises(type(exc)), tracking.TrainingRun(_cfg(tmp_path), run_name="bad") as run:
+        holder["id"] = run.run_id
+        run.log_epoch(1, {"train_loss": 2.0})
+        raise exc
+    r = MlflowClient(store).get_run(holder["id"])
+    assert r.info.status == "FAILED"
+    reason = r.data.tags[tracking.FAILURE_TAG]
+    assert reason.startswith(type(exc).__name__)
+    assert ("lr must be > 0" in reason) if isinstance(exc, ValueError) else "interrupted" in reason
+    assert r.data.metrics["train_loss"] == 2.0  # what was logged before the failure is kept
+    import mlflow
+
+    assert mlflow.active_run() is None
+
+
+def test_job_nests_under_parent_from_env(store, tmp_path, monkeypatch):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(store)
+    exp = tracking.get_or_create_experiment(store, "sweep", str(tmp_path / "a"))
+    assert tracking.get_or_create_experiment(store, "sweep") == exp  # idempotent
+    parent = client.create_run(exp, run_name="parent").info.run_id
+    monkeypatch.setenv(tracking.ENV_PARENT_RUN, parent)
+    with tracking.TrainingRun(_cfg(tmp_path), run_name="child") as run:
+        pass
+    child = client.get_run(run.run_id)
+    # nested under the parent, in the parent's experiment (not tracking.experiment_name)
+    assert child.data.tags["mlflow.parentRunId"] == parent and child.info.experiment_id == exp
+
+
+def test_plots_and_report_files(tmp_path):
+    import pandas as pd
+
+    from damperml import scoring
+
+    table = pd.DataFrame({"scenario": ["Sc1", "Sc4"], "category": [0, 2], "run_id": ["a", "b"]})
+    report = scoring.score(table, [1, 2])
+    files = tracking.write_report_files(report, tmp_path, stem="t")
+    assert sorted(f.name for f in files) == [
+        "t_confusion.png",
+        "t_table.csv",
+        "t_table.md",
+        "t_vehicles.csv",
+    ]
+    assert (tmp_path / "t_confusion.png").read_bytes()[:4] == b"\x89PNG"
+    assert pd.read_csv(tmp_path / "t_table.csv")["tag"].tolist() == ["Overest.", "Match"]
+    png = tracking.plot_learning_curves(
+        [
+            {
+                "epoch": 1,
+                "train_loss": 1.0,
+                "val_loss": 1.2,
+                "train_accuracy": 0.2,
+                "val_accuracy": 0.1,
+            }
+        ],
+        tmp_path / "c.png",
+    )
+    assert png.stat().st_size > 1000

@@ -1,0 +1,306 @@
+"""damperml-train / damperml-evaluate end to end on tiny synthetic datasets and a tmp store."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException, MissingConfigException
+
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+
+from test_tracking import sqlite_store, write_dataset
+
+from damperml import data, models, tracking
+from damperml.apps import evaluate as evaluate_app
+from damperml.apps import train as train_app
+
+REPO = Path(__file__).resolve().parents[1]
+SMALL = ["trainer=smoke", "model.net.hidden=[16]"]
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    """A project root with tiny datasets and a fresh store; env points the apps at it."""
+    root = tmp_path_factory.mktemp("project")
+    feats = root / "data" / "features"
+    ds = data.make_synthetic_dataset(n_per_class=2, seed=0)  # 120 samples, seeds 0 and 1
+    write_dataset(ds, feats, "tiny")
+    ext = data.make_synthetic_dataset(n_per_class=2, seed=1)
+    ext.table["seed"] = ext.table["seed"].replace({1: 100})  # held-out seed of split=extended
+    write_dataset(ext, feats, "tiny-ext")
+    nan = data.make_synthetic_dataset(n_per_class=1, seed=2)
+    nan.X[0, 0, 0] = np.nan
+    write_dataset(nan, feats, "tiny-nan")
+    short = data.FeatureDataset(
+        X=ds.X[:, :45].copy(),
+        table=ds.table,
+        freqs_hz=ds.freqs_hz[:45],
+        channels=ds.channels,
+        version="tiny-45",
+        content_hash="x",
+    )
+    write_dataset(short, feats, "tiny-45")
+    uri = sqlite_store(tmp_path_factory, root)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MLFLOW_TRACKING_URI", uri)
+        mp.setenv("DAMPERML_ROOT", str(root))
+        mp.delenv(tracking.ENV_PARENT_RUN, raising=False)
+        yield {"root": root, "uri": uri}
+
+
+def cfg_for(root, *overrides, hydra_cfg=False):
+    with initialize_config_dir(config_dir=train_app.CONF_DIR, version_base="1.3"):
+        return compose(
+            config_name="config",
+            overrides=[f"paths.root_dir={root}", *overrides],
+            return_hydra_config=hydra_cfg,
+        )
+
+
+def all_runs(uri):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(uri)
+    exps = [e.experiment_id for e in client.search_experiments()]
+    return client.search_runs(exps)
+
+
+@pytest.fixture(scope="module")
+def paper_run(project):
+    cfg = cfg_for(project["root"], "experiment=paper", "features.version=tiny", *SMALL)
+    return train_app.train(cfg)
+
+
+def test_experiment_configs_compose(project):
+    root = project["root"]
+    paper = cfg_for(root, "experiment=paper", hydra_cfg=True)
+    assert paper.trainer.epochs == 1000 and paper.trainer.early_stopping_patience is None
+    assert paper.model.name == "mlp1" and paper.model.optimizer._target_ == "torch.optim.SGD"
+    assert dict(paper.split.train) == {"sections": [1, 2, 3, 4]}
+    assert list(paper.split.val.sections) == [6] and list(paper.split.test.sections) == [5]
+    assert paper.tracking.uri == f"sqlite:///{root}/mlflow.db"
+    # a model given on the command line wins over the experiment's default
+    assert list(cfg_for(root, "experiment=paper", "model=mlp3").model.net.hidden) == [1638, 410, 68]
+    ext = cfg_for(root, "experiment=extended", hydra_cfg=True)
+    choices = ext.hydra.runtime.choices
+    assert (choices["features"], choices["split"], choices["simulate"]) == ("extended",) * 3
+    assert ext.trainer.early_stopping_patience >= 1 and ext.trainer.restore_best
+    assert ext.tracking.experiment_name == "damperml-extended"
+    for name in (
+        "mlp1",
+        "mlp2",
+        "mlp3",
+        "mlp1_std",
+        "cnn1d",
+        "svm_linear",
+        "knn1",
+        "logreg",
+        "random_forest",
+    ):
+        assert isinstance(train_app.build_model(cfg_for(root, f"model={name}")), models.Classifier)
+
+
+def test_paper_run_logs_everything(project, paper_run):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(project["uri"])
+    run = client.get_run(paper_run["run_id"])
+    assert run.info.status == "FINISHED"
+    assert client.get_experiment(run.info.experiment_id).name == "damperml-paper"
+    p = run.data.params
+    assert p["model.name"] == "mlp1" and p["trainer.epochs"] == "3" and p["seed"] == "0"
+    assert p["split.test.sections"] == "[5]" and p["dataset.version"] == "tiny"
+    ds = data.load_dataset(project["root"] / "data" / "features", "tiny")
+    assert run.data.tags["dataset.content_hash"] == ds.content_hash
+    assert "git_commit" in run.data.tags
+    m = run.data.metrics
+    for key in (
+        "test_accuracy",
+        "test_n_underest",
+        "test_n_overest",
+        "test_cost_score",
+        "test_balanced_accuracy",
+        "test_scenario_accuracy",
+        "val_final_accuracy",
+    ):
+        assert key in m
+    assert m["n_train"] == 80 and m["n_val"] == 20 and m["n_test"] == 20
+    assert m["test_n_match"] + m["test_n_overest"] + m["test_n_underest"] == 20
+    assert m["test_accuracy"] == pytest.approx(paper_run["test"].metrics["accuracy"])
+    for key in ("train_loss", "train_accuracy", "val_loss", "val_accuracy"):
+        assert [h.step for h in client.get_metric_history(run.info.run_id, key)] == [1, 2, 3]
+    files = {f.path for f in client.list_artifacts(run.info.run_id, "scoring")}
+    assert {
+        "scoring/test_table.csv",
+        "scoring/test_table.md",
+        "scoring/test_confusion.png",
+        "scoring/learning_curves.png",
+        "scoring/val_final_table.csv",
+    } <= files
+    assert {f.path for f in client.list_artifacts(run.info.run_id, "config")} == {
+        "config/resolved_config.yaml"
+    }
+    versions = client.search_model_versions("name='damperml-mlp1'")
+    assert [v.run_id for v in versions] == [run.info.run_id]
+    from mlflow.models import get_model_info
+
+    info = get_model_info("models:/damperml-mlp1/1")
+    assert info.signature.inputs.inputs[0].shape == (-1, 91, 36)
+    assert info.saved_input_example_info is not None
+
+
+def test_evaluate_registered_and_run_model_reproduces_test(project, paper_run, tmp_path):
+    test_metrics = paper_run["test"].metrics
+    for uri in ("models:/damperml-mlp1/1", paper_run["run_id"]):
+        cfg = cfg_for(
+            project["root"],
+            "experiment=paper",
+            "features.version=tiny",
+            f"evaluate.model_uri={uri}",
+            "evaluate.subset=test",
+            f"evaluate.output_dir={tmp_path / 'eval'}",
+        )
+        out = evaluate_app.evaluate(cfg)
+        assert out["report"].metrics == pytest.approx(test_metrics, nan_ok=True)
+        assert (tmp_path / "eval" / "evaluation_table.md").read_text() == paper_run[
+            "test"
+        ].markdown()
+    runs = [r for r in all_runs(project["uri"]) if r.data.tags.get("damperml.kind") == "evaluation"]
+    assert len(runs) == 2 and all(r.info.status == "FINISHED" for r in runs)
+    assert runs[0].data.metrics["eval_accuracy"] == pytest.approx(test_metrics["accuracy"])
+    with pytest.raises(ValueError, match="model_uri"):
+        evaluate_app.evaluate(cfg_for(project["root"], "features.version=tiny"))
+
+
+def test_extended_smoke_train(project):
+    cfg = cfg_for(
+        project["root"],
+        "experiment=extended",
+        "features.version=tiny-ext",
+        "tracking.log_model=false",
+        *SMALL,
+    )
+    result = train_app.train(cfg)
+    assert set(result["test"].scenarios["scenario"]) == {"Sc1", "Sc3", "Sc4", "Sc7", "Sc8"}
+    # test = section 5 of the held-out seed 100 only: 5 categories x 2 speeds
+    assert result["test"].metrics["n_samples"] == 10
+    assert set(result["test"].vehicles["run_id"].str.endswith("-s1")) == {True}
+    from mlflow.tracking import MlflowClient
+
+    run = MlflowClient(project["uri"]).get_run(result["run_id"])
+    assert run.info.status == "FINISHED" and run.data.params["model.name"] == "mlp1_std"
+
+
+def test_same_seed_same_metrics(project):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(project["uri"])
+    runs = []
+    for seed in (7, 7, 8):
+        cfg = cfg_for(
+            project["root"],
+            "experiment=paper",
+            "features.version=tiny",
+            "tracking.log_model=false",
+            f"seed={seed}",
+            *SMALL,
+        )
+        rid = train_app.train(cfg)["run_id"]
+        r = client.get_run(rid)
+        hist = [
+            m.value
+            for m in sorted(client.get_metric_history(rid, "train_loss"), key=lambda m: m.step)
+        ]
+        runs.append((r.data.metrics, hist))
+    assert runs[0] == runs[1]
+    assert runs[0][1] != runs[2][1]
+
+
+def test_nan_loss_and_interrupt_mark_run_failed(project, monkeypatch):
+    before = {r.info.run_id for r in all_runs(project["uri"])}
+    cfg = cfg_for(project["root"], "experiment=paper", "features.version=tiny-nan", *SMALL)
+    with pytest.raises(models.TrainingDivergedError):
+        train_app.train(cfg)
+
+    def interrupted(self, *a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(models.TorchClassifier, "fit", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        train_app.train(
+            cfg_for(project["root"], "experiment=paper", "features.version=tiny", *SMALL)
+        )
+    new = [r for r in all_runs(project["uri"]) if r.info.run_id not in before]
+    assert sorted(r.info.status for r in new) == ["FAILED", "FAILED"]
+    reasons = sorted(r.data.tags[tracking.FAILURE_TAG] for r in new)
+    assert reasons[0].startswith("KeyboardInterrupt")
+    assert reasons[1].startswith("TrainingDivergedError") and "nan" in reasons[1]
+
+
+def test_bad_input_clear_error_nothing_logged(project, monkeypatch):
+    root = project["root"]
+    before = len(all_runs(project["uri"]))
+    with pytest.raises(MissingConfigException, match="model/nosuch"):
+        cfg_for(root, "model=nosuch")
+    with pytest.raises(HydraException, match="experiment/nosuch"):
+        cfg_for(root, "experiment=nosuch")
+    with pytest.raises(FileNotFoundError, match=r"'v-missing'.*available.*tiny"):
+        train_app.train(cfg_for(root, "experiment=paper", "features.version=v-missing", *SMALL))
+    with pytest.raises(ValueError, match=r"mlp1.*\(91, 36\).*'tiny-45'.*\(120, 45, 36\)"):
+        train_app.train(cfg_for(root, "experiment=paper", "features.version=tiny-45", *SMALL))
+    with pytest.raises(ValueError, match="model 'mlp1' could not be built.*hidden"):
+        train_app.train(
+            cfg_for(root, "features.version=tiny", "trainer=smoke", "model.net.hidden=[0]")
+        )
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:9")
+    with pytest.raises(tracking.TrackingUnavailableError, match="127.0.0.1:9"):
+        train_app.train(cfg_for(root, "experiment=paper", "features.version=tiny", *SMALL))
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", project["uri"])
+    assert len(all_runs(project["uri"])) == before
+
+
+@pytest.mark.slow
+def test_multirun_joblib_parent_with_child_per_job(project, tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    cmd = [
+        sys.executable,
+        "-m",
+        "damperml.apps.train",
+        "-m",
+        "experiment=paper",
+        "model=mlp1,knn1",
+        "trainer=smoke",
+        "features.version=tiny",
+        "tracking.experiment_name=sweep",
+        "hydra/launcher=joblib",
+        "hydra.launcher.n_jobs=2",
+        f"hydra.sweep.dir={tmp_path / 'multirun'}",
+        f"paths.root_dir={project['root']}",
+    ]
+    env = {**os.environ, "MLFLOW_TRACKING_URI": project["uri"]}
+    proc = subprocess.run(
+        cmd, check=False, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    client = MlflowClient(project["uri"])
+    exp = client.get_experiment_by_name("sweep")
+    runs = client.search_runs([exp.experiment_id])
+    parents = [r for r in runs if r.data.tags.get("damperml.kind") == "multirun"]
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    pid = parents[0].info.run_id
+    children = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == pid]
+    assert sorted(r.info.run_name for r in children) == ["knn1", "mlp1"]
+    assert all(r.info.status == "FINISHED" and "test_accuracy" in r.data.metrics for r in children)
+    assert sorted(r.data.tags["hydra.job.num"] for r in children) == ["0", "1"]
+    assert len(runs) == 3
+    assert parents[0].data.metrics["n_children"] == 2
+    assert {f.path for f in client.list_artifacts(pid, "multirun")} == {
+        "multirun/children.csv",
+        "multirun/children.md",
+    }
+    assert (tmp_path / "multirun" / tracking.PARENT_RUN_FILE).read_text() == pid
