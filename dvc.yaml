@@ -1,17 +1,34 @@
-# Pipeline simulate -> features (issue 4, section 3); the train/evaluate stages come after.
+# Pipeline simulate -> features -> train -> evaluate (issue 4 section 3, issue 5 section 6).
 #
 # Parameters: with Hydra composition enabled (.dvc/config: hydra.enabled, config_dir conf,
 # config_name config), `dvc exp run` composes conf/config.yaml plus any `-S` overrides into
 # params.yaml before running. Every stage runs its Hydra app ON params.yaml
 # (`--config-dir=. --config-name=params`), so an override such as
 #   dvc exp run -S 'features.normalisation=log10_standardised' -S 'features.version=study-log-v1'
-# reaches the app, and `params:` below makes DVC re-run exactly the stages whose values
+#   dvc exp run -S 'experiment=extended'            # a whole experiment (config groups)
+# reaches the apps, and `params:` below makes DVC re-run exactly the stages whose values
 # changed. params.yaml is committed, so `dvc repro` works from a fresh clone; after editing
-# conf/ recompose it with `dvc exp run` (see docs/features.md).
+# conf/ recompose it (`dvc exp run`, or the command in docs/features.md; tests/test_dvc.py
+# fails when it is stale).
 #
-# Outputs are versioned directories named by the config (`${...}` is read from params.yaml)
-# and `persist: true`: DVC does not delete them before a run, so the apps' own rule applies
-# (a dataset version with different content is an error: new data gets a new version name).
+# Data outputs are versioned directories named by the config (`${...}` is read from
+# params.yaml) and `persist: true`: DVC does not delete them before a run, so the apps' own
+# rule applies (a dataset version with different content is an error: new data gets a new
+# version name). Training and evaluation runs accumulate in the MLflow store
+# (sqlite:///<repo>/mlflow.db, not tracked by DVC, append-only like the data versions); DVC
+# tracks their small report files under reports/ (rewritten by every run, kept in git:
+# `dvc metrics show`).
+#
+# train/evaluate: one stage per model of the study (Tab. 7-9): `train@mlp1` ... Each trains
+# the model group conf/model/<model>.yaml on top of params.yaml (`hydra.searchpath` adds conf/
+# so `+model=<model>` is a config group; it merges after params.yaml's own `model`, which it
+# replaces), with the split, trainer, scoring and dataset of params.yaml. Hence `-S model=...`
+# and `-S model.<key>=...` do not reach them: another model is a conf/model file added to
+# study_models. `evaluate@<model>` scores the version its train stage registered
+# (models:/damperml-<model>/latest) on the dataset.
+vars:
+  - study_models: [mlp1, mlp2, mlp3]
+
 stages:
   simulate:
     cmd: damperml-simulate --config-dir=. --config-name=params
@@ -47,3 +64,62 @@ stages:
     outs:
       - data/features/${features.version}:
           persist: true
+  train:
+    foreach: ${study_models}
+    do:
+      cmd: >-
+        damperml-train --config-dir=. --config-name=params
+        'hydra.searchpath=[file://conf]' +model=${item}
+        tracking.run_name=${item} tracking.registered_model_name=damperml-${item}
+        hydra.run.dir=reports/train/${item}
+      deps:
+        - src/damperml/models.py
+        - src/damperml/scoring.py
+        - src/damperml/tracking.py
+        - src/damperml/data.py
+        - src/damperml/scenarios.py
+        - src/damperml/apps/train.py
+        - conf/model
+        - data/features/${features.version}
+      params:
+        - seed
+        - features.version
+        - split
+        - trainer
+        - scoring
+        - tracking
+      metrics:
+        - reports/train/${item}/test_metrics.json:
+            cache: false
+      outs:
+        - reports/train/${item}/test_table.md:
+            cache: false
+  evaluate:
+    foreach: ${study_models}
+    do:
+      cmd: >-
+        damperml-evaluate --config-dir=. --config-name=params
+        evaluate.model_uri=models:/damperml-${item}/latest
+        evaluate.output_dir=reports/evaluate/${item}
+        hydra.run.dir=reports/evaluate/${item}
+      deps:
+        - src/damperml/models.py
+        - src/damperml/scoring.py
+        - src/damperml/tracking.py
+        - src/damperml/data.py
+        - src/damperml/apps/evaluate.py
+        - reports/train/${item}/test_metrics.json
+        - data/features/${features.version}
+      params:
+        - seed
+        - features.version
+        - split
+        - scoring
+        - tracking
+        - evaluate
+      metrics:
+        - reports/evaluate/${item}/evaluation_metrics.json:
+            cache: false
+      outs:
+        - reports/evaluate/${item}/evaluation_table.md:
+            cache: false

@@ -23,6 +23,7 @@ from damperml.data import (
     make_synthetic_run,
     read_run,
     run_input_hash,
+    save_dataset,
     split_dataset,
     write_run,
 )
@@ -142,7 +143,7 @@ def test_dataset_layout_and_content(dataset_dir, campaign):
     # a row is the features of its run's section
     row = ds.table.iloc[9]
     rec = read_run(next(p for p in campaign if p.stem == row["run_id"]))
-    sec = dict((n, (a, b)) for n, a, b in rec.sections)[row["section"]]
+    sec = {n: (a, b) for n, a, b in rec.sections}[row["section"]]
     sel = (rec.distance_m >= sec[0]) & (rec.distance_m < sec[1])
     np.testing.assert_allclose(ds.X[9], binned_psd(rec.acc[sel], rec.fs_hz).values, rtol=1e-6)
     assert row["run_hash"] == rec.content_hash
@@ -167,6 +168,80 @@ def test_existing_version_is_skipped_or_refused(campaign, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["v1"]  # no temp dir left
     with pytest.raises(ValueError, match="version"):
         build_dataset(campaign, {}, "../v2", tmp_path)
+
+
+def test_save_dataset_round_trips_a_built_version(dataset_dir, tmp_path):
+    ds = load_dataset(dataset_dir, "v1")
+    assert ds.features_config["normalisation"] == "per_channel_max"
+    assert sorted(ds.source_runs) == sorted(ds.table["run_id"].unique())
+    out = save_dataset(ds, tmp_path, "copy")
+    for name in ("X.npy", "table.csv"):  # the one writer: same bytes as build_dataset's
+        assert (out / name).read_bytes() == (dataset_dir / "v1" / name).read_bytes()
+    m_src = json.loads((dataset_dir / "v1" / "manifest.json").read_text())
+    m_new = json.loads((out / "manifest.json").read_text())
+    assert m_new.pop("version") == "copy" and m_src.pop("version") == "v1"
+    assert m_new == m_src  # content hash ignores the version name
+    again = load_dataset(tmp_path, "copy")
+    assert again.content_hash == ds.content_hash and again.version == "copy"
+
+
+def test_save_dataset_skips_identical_refuses_different_and_checks_input(tmp_path):
+    ds = make_synthetic_dataset(n_per_class=1, seed=3)  # version "synthetic", no config
+    out = save_dataset(ds, tmp_path)
+    assert out == tmp_path / "synthetic"
+    back = load_dataset(tmp_path, "synthetic")
+    np.testing.assert_array_equal(back.X, ds.X)
+    pd.testing.assert_frame_equal(back.table, ds.table, check_dtype=False)
+    assert back.features_config is None and back.source_runs is None
+    mtime = (out / "X.npy").stat().st_mtime_ns
+    assert save_dataset(ds, tmp_path) == out and (out / "X.npy").stat().st_mtime_ns == mtime
+    changed = make_synthetic_dataset(n_per_class=1, seed=3)
+    changed.X[7, 3, 2] += 1e-3
+    with pytest.raises(FileExistsError, match="new version name"):
+        save_dataset(changed, tmp_path)
+    relabelled = make_synthetic_dataset(n_per_class=1, seed=3)
+    relabelled.table.loc[0, "category"] = 4
+    with pytest.raises(FileExistsError):
+        save_dataset(relabelled, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["synthetic"]  # no temp dir left
+    sub = ds.select((ds.table["section"] == 5).to_numpy())
+    with pytest.raises(ValueError, match="sample"):
+        save_dataset(sub, tmp_path, "sec5")
+    sub.table["sample"] = np.arange(len(sub))
+    np.testing.assert_array_equal(load_dataset(save_dataset(sub, tmp_path, "sec5").parent,
+                                               "sec5").X, sub.X)
+    with pytest.raises(ValueError, match="version"):
+        save_dataset(ds, tmp_path, "../up")
+    with pytest.raises(ValueError, match="lacks columns"):
+        save_dataset(FeatureDataset(ds.X, ds.table.drop(columns="scenario"), ds.freqs_hz,
+                                    ds.channels, "x", ""), tmp_path)
+    with pytest.raises(ValueError, match="channels"):
+        save_dataset(FeatureDataset(ds.X, ds.table, ds.freqs_hz, tuple(reversed(ds.channels)),
+                                    "x", ""), tmp_path)
+
+
+@pytest.mark.parametrize("same", [True, False])
+def test_save_dataset_loses_a_race_cleanly(tmp_path, monkeypatch, same):
+    """Another writer creates the version between the existence check and the rename."""
+    import damperml.data as data_mod
+
+    ds = make_synthetic_dataset(n_per_class=1, seed=0)
+    other = make_synthetic_dataset(n_per_class=1, seed=0 if same else 1)
+    real_rename = data_mod.os.rename
+
+    def racing_rename(src, dst):
+        monkeypatch.setattr(data_mod.os, "rename", real_rename)
+        save_dataset(other, tmp_path)  # the competitor wins
+        return real_rename(src, dst)
+
+    monkeypatch.setattr(data_mod.os, "rename", racing_rename)
+    if same:
+        assert save_dataset(ds, tmp_path) == tmp_path / "synthetic"
+    else:
+        with pytest.raises(FileExistsError, match="different content"):
+            save_dataset(ds, tmp_path)
+    assert [p.name for p in tmp_path.iterdir()] == ["synthetic"]
+    np.testing.assert_array_equal(load_dataset(tmp_path, "synthetic").X, other.X)
 
 
 def _copy_dataset(src, dst):

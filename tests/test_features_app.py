@@ -115,7 +115,7 @@ def test_dvc_pipeline_refers_to_real_config_and_code(tmp_path):
     for dep in stage["deps"]:
         path = re.sub(r"\$\{([^}]+)\}", lambda m: str(lookup(m.group(1))), dep)
         assert path.startswith("data/") or (REPO / path).is_file(), path
-    for s in dvc["stages"].values():
+    for s in (dvc["stages"]["simulate"], dvc["stages"]["features"]):  # the rest: test_dvc.py
         for key in s["params"]:
             lookup(key)  # every tracked parameter exists in the composed config
         for out in s["outs"]:

@@ -1,13 +1,10 @@
 """MLflow tracking helpers (damperml.tracking) on a temporary SQLite store."""
 
-import hashlib
-import io
-import json
+import dataclasses
 import os
 import shutil
 from pathlib import Path
 
-import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
@@ -19,31 +16,10 @@ from damperml import data, tracking
 
 
 def write_dataset(ds, features_dir, version):
-    """Save a FeatureDataset in the manifest format that data.load_dataset verifies."""
-    d = Path(features_dir) / version
-    d.mkdir(parents=True)
-    buf = io.BytesIO()
-    np.save(buf, np.ascontiguousarray(ds.X, dtype=np.float32), allow_pickle=False)
-    xb, tb = buf.getvalue(), data._table_bytes(ds.table)
-    (d / "X.npy").write_bytes(xb)
-    (d / "table.csv").write_bytes(tb)
-    m = {
-        "format": data.DATASET_FORMAT_VERSION,
-        "version": version,
-        "n_samples": len(ds),
-        "x_shape": list(ds.X.shape),
-        "x_dtype": "float32",
-        "x_sha256": hashlib.sha256(xb).hexdigest(),
-        "x_bytes": len(xb),
-        "table_sha256": hashlib.sha256(tb).hexdigest(),
-        "table_bytes": len(tb),
-        "freqs_hz": [float(f) for f in ds.freqs_hz],
-        "channels": list(ds.channels),
-        "features_config": {"test_fixture": version},
-    }
-    m["content_hash"] = data._content_hash(m)
-    (d / "manifest.json").write_text(json.dumps(m))
-    return d
+    """Save a FeatureDataset as version ``version`` (the format data.load_dataset verifies)."""
+    if ds.features_config is None:
+        ds = dataclasses.replace(ds, features_config={"test_fixture": version})
+    return data.save_dataset(ds, features_dir, version)
 
 
 def sqlite_store(tmp_path_factory, target_dir):
@@ -110,6 +86,8 @@ def test_tracking_uri_env_overrides_and_absolute(monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:5000")
     assert tracking.tracking_uri(cfg) == "http://127.0.0.1:5000"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", "sqlite:///relative.db")
+    assert tracking.tracking_uri(cfg) == f"sqlite:///{os.getcwd()}/relative.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "sqlite://")  # in-memory: not shared by jobs
     with pytest.raises(ValueError, match="absolute"):
         tracking.tracking_uri(cfg)
 
@@ -188,11 +166,15 @@ def test_plots_and_report_files(tmp_path):
     files = tracking.write_report_files(report, tmp_path, stem="t")
     assert sorted(f.name for f in files) == [
         "t_confusion.png",
+        "t_metrics.json",
         "t_table.csv",
         "t_table.md",
         "t_vehicles.csv",
     ]
     assert (tmp_path / "t_confusion.png").read_bytes()[:4] == b"\x89PNG"
+    import json
+
+    assert json.loads((tmp_path / "t_metrics.json").read_text())["accuracy"] == 0.5
     assert pd.read_csv(tmp_path / "t_table.csv")["tag"].tolist() == ["Overest.", "Match"]
     png = tracking.plot_learning_curves(
         [

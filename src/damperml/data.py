@@ -8,9 +8,10 @@ Two on-disk formats live here because every stage reads one and writes the other
   (36,), optional extra arrays (``wheel_force_y_N`` ...) and ``meta_json``, a JSON string
   with at least :data:`RUN_META_REQUIRED`. Files are written atomically and byte-for-byte
   reproducibly (fixed zip timestamps), so the same run gives the same file.
-* **Feature datasets** (:func:`build_dataset`, :func:`load_dataset`): one immutable version per
-  directory ``data/features/<version>/`` with ``X.npy`` (N, 91, 36) float32 (the binned,
-  normalised PSDs of section 7.1 of the damper study, see :mod:`damperml.features`),
+* **Feature datasets** (:func:`build_dataset`, :func:`save_dataset`, :func:`load_dataset`): one
+  immutable version per directory ``data/features/<version>/`` with ``X.npy`` (N, 91, 36)
+  float32 (the binned, normalised PSDs of section 7.1 of the damper study, see
+  :mod:`damperml.features`),
   ``table.csv`` (one row per sample) and ``manifest.json`` (content hashes, features config,
   frequency and channel axes). A new version never overwrites an existing one.
 
@@ -417,7 +418,14 @@ class FeatureDataset:
     version : str
         Dataset version name.
     content_hash : str
-        Hash identifying the content (a subset gets a derived hash).
+        Hash identifying the content (a subset gets a derived hash). For a dataset read by
+        :func:`load_dataset` it is the manifest's ``content_hash``; :func:`save_dataset`
+        recomputes it from the written files.
+    features_config : dict or None
+        The features config the matrices were computed with (``manifest.json``
+        ``features_config``); None when unknown (test fixtures).
+    source_runs : dict of str to str, or None
+        ``{run_id: run content hash}`` of the runs behind the samples; None when unknown.
     """
 
     X: np.ndarray
@@ -426,6 +434,8 @@ class FeatureDataset:
     channels: tuple[str, ...]
     version: str
     content_hash: str
+    features_config: dict | None = None
+    source_runs: dict[str, str] | None = None
 
     def __post_init__(self) -> None:
         if self.X.ndim != 3:
@@ -463,9 +473,14 @@ class FeatureDataset:
         table = self.table.loc[m].reset_index(drop=True)
         ids = table["sample"].to_numpy(np.int64) if "sample" in table else np.flatnonzero(m)
         sub_hash = hashlib.sha256(self.content_hash.encode() + ids.tobytes()).hexdigest()
+        sources = self.source_runs
+        if sources is not None and "run_id" in table:
+            kept = set(table["run_id"].astype(str))
+            sources = {k: v for k, v in sources.items() if k in kept}
         return FeatureDataset(
             X=self.X[m], table=table, freqs_hz=self.freqs_hz, channels=self.channels,
             version=self.version, content_hash=sub_hash,
+            features_config=self.features_config, source_runs=sources,
         )
 
     def to_numpy(self) -> tuple[np.ndarray, np.ndarray]:
@@ -539,15 +554,11 @@ def build_dataset(
     """
     from damperml.features import FeatureConfig, bin_centres_hz, run_features
 
-    if not version or any(not (c.isalnum() or c in "._-") for c in version) or version[0] == ".":
-        raise ValueError(f"version = {version!r}: use letters, digits, '.', '_' and '-'")
+    version = _check_version_name(version)
     cfg = FeatureConfig.from_mapping(features_cfg)
     paths = sorted(Path(p) for p in run_paths)
     if not paths:
         raise ValueError("run_paths is empty: no run files to build a dataset from")
-    out_dir = Path(out_dir)
-    target = out_dir / version
-
     blocks: list[np.ndarray] = []
     rows: list[dict] = []
     sources: dict[str, str] = {}
@@ -565,10 +576,86 @@ def build_dataset(
     table = pd.DataFrame(rows)
     table.insert(0, "sample", np.arange(len(table), dtype=np.int64))
 
+    ds = FeatureDataset(
+        X=X, table=table, freqs_hz=bin_centres_hz(cfg.bin_width_hz, cfg.n_bins),
+        channels=CHANNELS, version=version, content_hash="", features_config=cfg.to_dict(),
+        source_runs=dict(sorted(sources.items())),
+    )
+    return save_dataset(ds, out_dir, version)
+
+
+def _check_version_name(version: Any) -> str:
+    version = str(version) if version is not None else ""
+    if not version or any(not (c.isalnum() or c in "._-") for c in version) or version[0] == ".":
+        raise ValueError(f"version = {version!r}: use letters, digits, '.', '_' and '-'")
+    return version
+
+
+def save_dataset(
+    ds: FeatureDataset, features_dir: str | os.PathLike, version: str | None = None
+) -> Path:
+    """Write a dataset as version ``features_dir/version`` in the format of :func:`load_dataset`.
+
+    The one writer of dataset directories (:func:`build_dataset` uses it): ``X.npy``
+    (float32), ``table.csv`` and ``manifest.json`` (sizes and sha256 of both files, axes,
+    ``features_config``, ``source_runs``, ``content_hash``) are written to a temporary
+    directory next to the target and renamed into place, so a reader never sees a partial
+    version. Equal content gives bit-identical files.
+
+    Parameters
+    ----------
+    ds : FeatureDataset
+        ``X`` (N, n_bins, 36) (cast to float32; NaN is stored as it is), ``table`` with
+        :data:`TABLE_REQUIRED` columns and ``sample`` = 0 .. N-1 (a missing ``sample``
+        column is added), ``freqs_hz`` (n_bins,) [Hz], ``channels`` equal to
+        :data:`damperml.channels.CHANNELS`; ``features_config`` and ``source_runs`` go to the
+        manifest (None: ``features_config`` null, no ``source_runs``).
+    features_dir : path-like
+        The features directory (``data/features``), created if missing.
+    version : str, optional
+        Version name (letters, digits, ``.``, ``_``, ``-``); default ``ds.version``.
+
+    Returns
+    -------
+    Path
+        The dataset directory ``features_dir/version``.
+
+    Raises
+    ------
+    ValueError
+        Bad version name; channels other than ``CHANNELS``; missing table columns; a
+        ``sample`` column that is not 0 .. N-1 (e.g. a :meth:`FeatureDataset.select` subset:
+        renumber it first).
+    FileExistsError
+        ``features_dir/version`` exists with a different content hash (new data needs a new
+        version name). If it exists with the same content hash, nothing is written.
+    """
+    version = _check_version_name(ds.version if version is None else version)
+    channels = tuple(str(c) for c in ds.channels)
+    if channels != CHANNELS:
+        wrong = sorted(set(channels) ^ set(CHANNELS))
+        raise ValueError(
+            f"ds.channels differ from damperml.channels.CHANNELS "
+            f"({'order differs' if not wrong else f'differing names {wrong}'})"
+        )
+    X = np.ascontiguousarray(ds.X, dtype=np.float32)
+    table = ds.table.reset_index(drop=True)
+    if "sample" not in table:
+        table = table.copy()
+        table.insert(0, "sample", np.arange(len(table), dtype=np.int64))
+    elif not np.array_equal(table["sample"].to_numpy(), np.arange(len(table))):
+        raise ValueError(
+            f"ds.table['sample'] is not 0..{len(table) - 1} in order (a subset?); "
+            "renumber it, e.g. table.assign(sample=range(len(table)))"
+        )
+    missing = [c for c in TABLE_REQUIRED if c not in table.columns]
+    if missing:
+        raise ValueError(f"ds.table lacks columns {missing}")
+
     buf = io.BytesIO()
     np.save(buf, X, allow_pickle=False)
     x_bytes, t_bytes = buf.getvalue(), _table_bytes(table)
-    manifest = {
+    manifest: dict[str, Any] = {
         "format": DATASET_FORMAT_VERSION,
         "version": version,
         "n_samples": int(X.shape[0]),
@@ -578,38 +665,55 @@ def build_dataset(
         "x_bytes": len(x_bytes),
         "table_sha256": hashlib.sha256(t_bytes).hexdigest(),
         "table_bytes": len(t_bytes),
-        "freqs_hz": bin_centres_hz(cfg.bin_width_hz, cfg.n_bins).tolist(),
+        "freqs_hz": [float(f) for f in np.asarray(ds.freqs_hz, dtype=np.float64)],
         "channels": list(CHANNELS),
-        "features_config": cfg.to_dict(),
-        "source_runs": dict(sorted(sources.items())),
+        "features_config": _jsonable(ds.features_config, "ds.features_config"),
     }
+    if ds.source_runs is not None:
+        manifest["source_runs"] = dict(sorted((str(k), str(v))
+                                              for k, v in ds.source_runs.items()))
     manifest["content_hash"] = _content_hash(manifest)
 
+    features_dir = Path(features_dir)
+    target = features_dir / version
     if target.exists():
-        existing = _read_manifest(target)
-        if existing.get("content_hash") == manifest["content_hash"]:
-            log.info("dataset %s exists with identical content %s: skipped", target,
-                     manifest["content_hash"][:12])
-            return target
-        raise FileExistsError(
-            f"dataset version {version!r} already exists at {target} with different content "
-            f"(hash {str(existing.get('content_hash'))[:12]} vs new "
-            f"{manifest['content_hash'][:12]}); "
-            "new data needs a new version name"
-        )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{version}.tmp-"))
+        return _existing_version(target, version, manifest["content_hash"])
+    features_dir.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=features_dir, prefix=f".{version}.tmp-"))
     try:
         (tmp / "X.npy").write_bytes(x_bytes)
         (tmp / "table.csv").write_bytes(t_bytes)
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-        os.rename(tmp, target)  # atomic; fails if another process created target meanwhile
+        try:
+            os.rename(tmp, target)  # atomic; fails if another process created target meanwhile
+        except OSError:
+            if not target.exists():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+            return _existing_version(target, version, manifest["content_hash"])
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     log.info("wrote dataset %s: %d samples, hash %s", target, X.shape[0],
              manifest["content_hash"][:12])
     return target
+
+
+def _existing_version(target: Path, version: str, content_hash: str) -> Path:
+    """Return ``target`` if it holds ``content_hash``, else raise FileExistsError."""
+    try:
+        existing = _read_manifest(target).get("content_hash")
+    except DatasetError:
+        existing = None
+    if existing == content_hash:
+        log.info("dataset %s exists with identical content %s: skipped", target,
+                 content_hash[:12])
+        return target
+    raise FileExistsError(
+        f"dataset version {version!r} already exists at {target} with different content "
+        f"(hash {str(existing)[:12]} vs new {content_hash[:12]}); "
+        "new data needs a new version name"
+    )
 
 
 def available_versions(features_dir: str | os.PathLike) -> list[str]:
@@ -730,7 +834,8 @@ def load_dataset(features_dir: str | os.PathLike, version: str) -> FeatureDatase
     if _content_hash(m) != m["content_hash"]:
         raise DatasetError(f"{where}: manifest content_hash does not match its fields (edited?)")
     return FeatureDataset(X=X, table=table, freqs_hz=freqs, channels=channels,
-                          version=str(m.get("version", version)), content_hash=m["content_hash"])
+                          version=str(m.get("version", version)), content_hash=m["content_hash"],
+                          features_config=m["features_config"], source_runs=m.get("source_runs"))
 
 
 def split_dataset(ds: FeatureDataset, split_cfg: Mapping) -> dict[str, FeatureDataset]:

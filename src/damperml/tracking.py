@@ -19,6 +19,7 @@ Layout (see docs/models.md):
 from __future__ import annotations
 
 import atexit
+import json
 import logging
 import os
 import re
@@ -73,6 +74,10 @@ def tracking_uri(cfg: Mapping | None = None) -> str:
     if not uri:
         raise ValueError("tracking.uri is not set and MLFLOW_TRACKING_URI is empty")
     uri = str(uri)
+    if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
+        # paths.root_dir is "." by default (machine-independent params.yaml for DVC): make the
+        # store absolute against the working directory, which Hydra 1.3 jobs all share
+        uri = "sqlite:///" + os.path.abspath(uri[len("sqlite:///"):])
     if uri.startswith("sqlite:") and not uri.startswith("sqlite:////"):
         raise ValueError(
             f"tracking uri = {uri!r}: use an absolute sqlite path (sqlite:////abs/path.db), "
@@ -594,7 +599,8 @@ def write_report_files(report, out_dir: Path, stem: str = "scoring") -> list[Pat
     """Write a score report's tables and confusion matrix plot into ``out_dir``.
 
     Files: ``<stem>_table.csv`` and ``.md`` (Tab. 7-9 form), ``<stem>_vehicles.csv``
-    (multi-section assessment), ``<stem>_confusion.png``. Each is written atomically.
+    (multi-section assessment), ``<stem>_metrics.json`` (``report.metrics``, for
+    ``dvc metrics show``), ``<stem>_confusion.png``. Each is written atomically.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -603,6 +609,8 @@ def write_report_files(report, out_dir: Path, stem: str = "scoring") -> list[Pat
         (f"{stem}_table.csv", report.scenarios.to_csv(index=False)),
         (f"{stem}_table.md", report.markdown()),
         (f"{stem}_vehicles.csv", report.vehicles.to_csv(index=False)),
+        (f"{stem}_metrics.json", json.dumps({k: float(v) for k, v in report.metrics.items()},
+                                            indent=2, sort_keys=True) + "\n"),
     ):
         _atomic_write_text(out_dir / name, text)
         files.append(out_dir / name)

@@ -153,6 +153,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 input_example=np.asarray(test_ds.X[:2]),
             )
         run_id = run.run_id
+    from hydra.core.hydra_config import HydraConfig
+
+    if HydraConfig.initialized():  # report files for DVC (dvc.yaml: reports/train/<model>/)
+        tracking.write_report_files(report, Path(HydraConfig.get().runtime.output_dir),
+                                    stem="test")
     print(
         f"\n{model.name} on {p['dataset'].version} (test, {len(test_ds)} samples), "
         f"MLflow run {run_id}:\n{report.markdown()}"

@@ -1,0 +1,453 @@
+seed: 0
+paths:
+  root_dir: .
+  data_dir: ./data
+  raw_dir: ./data/raw
+  features_dir: ./data/features
+  figures_dir: ./figures
+track:
+  name: zmigrod
+  length_m: 7725.0
+  elements:
+  - type: tangent
+    start_m: 0.0
+    end_m: 56.595
+  - type: transition
+    start_m: 56.595
+    end_m: 186.595
+  - type: curve
+    start_m: 186.595
+    end_m: 1754.47
+    radius_m: 600.0
+    cant_m: 0.15
+    direction: left
+  - type: transition
+    start_m: 1754.47
+    end_m: 1884.47
+  - type: tangent
+    start_m: 1884.47
+    end_m: 1938.97
+  - type: transition
+    start_m: 1938.97
+    end_m: 2018.97
+  - type: curve
+    start_m: 2018.97
+    end_m: 2052.53
+    radius_m: 800.0
+    cant_m: 0.09
+    direction: left
+  - type: transition
+    start_m: 2052.53
+    end_m: 2132.53
+  - type: tangent
+    start_m: 2132.53
+    end_m: 2159.93
+  - type: transition
+    start_m: 2159.93
+    end_m: 2261.13
+  - type: curve
+    start_m: 2261.13
+    end_m: 2410.02
+    radius_m: 700.0
+    cant_m: 0.115
+    direction: right
+  - type: transition
+    start_m: 2410.02
+    end_m: 2511.22
+  - type: tangent
+    start_m: 2511.22
+    end_m: 3045.863
+  - type: transition
+    start_m: 3045.863
+    end_m: 3165.863
+  - type: curve
+    start_m: 3165.863
+    end_m: 6347.747
+    radius_m: 900.0
+    cant_m: 0.1
+    direction: left
+  - type: transition
+    start_m: 6347.747
+    end_m: 6467.747
+  - type: tangent
+    start_m: 6467.747
+    end_m: 7725.0
+  sections:
+  - number: 1
+    start_m: 0.0
+    end_m: 1861.0
+  - number: 2
+    start_m: 1862.0
+    end_m: 2141.0
+  - number: 3
+    start_m: 2142.0
+    end_m: 2527.0
+  - number: 4
+    start_m: 2528.0
+    end_m: 3031.0
+  - number: 5
+    start_m: 3032.0
+    end_m: 6483.0
+  - number: 6
+    start_m: 6484.0
+    end_m: 7725.0
+irregularity:
+  spectrum:
+    name: german_high
+    a_vertical_m_rad: 1.08e-06
+    a_alignment_m_rad: 6.125e-07
+    a_gauge_m_rad: 1.032e-07
+    omega_c_rad_m: 0.8246
+    omega_r_rad_m: 0.0206
+    omega_s_rad_m: 0.438
+  n_harmonics: 200
+  wavelength_min_m: 5.0
+  wavelength_max_m: 1000.0
+  spacing: log_jitter
+  seed: 0
+  lateral_rails: common
+vehicle:
+  name: manchester_coach
+  geometry:
+    bogie_pivot_half_spacing_m: 9.5
+    wheelbase_half_m: 1.28
+    wheel_radius_m: 0.46
+    contact_half_distance_m: 0.75
+    primary_lateral_half_spacing_m: 1.0
+    secondary_lateral_half_spacing_m: 1.0
+    carbody_cg_height_m: 1.8
+    bogie_cg_height_m: 0.6
+    axle_height_m: 0.46
+    secondary_height_m: 0.8275
+    traction_rod_height_m: 0.8275
+  mass:
+    carbody_kg: 32000.0
+    bogie_kg: 2615.0
+    wheelset_kg: 1813.0
+  inertia:
+    carbody_roll_kgm2: 56800.0
+    carbody_pitch_kgm2: 1970000.0
+    carbody_yaw_kgm2: 1970000.0
+    bogie_roll_kgm2: 1722.0
+    bogie_pitch_kgm2: 1476.0
+    bogie_yaw_kgm2: 3067.0
+    wheelset_roll_kgm2: 1120.0
+    wheelset_yaw_kgm2: 1120.0
+  primary:
+    k_longitudinal_N_m: 31391000.0
+    k_lateral_N_m: 3884000.0
+    k_vertical_N_m: 1220000.0
+    c_longitudinal_Ns_m: 15000.0
+    c_lateral_Ns_m: 2000.0
+    c_vertical_Ns_m: 4000.0
+  secondary:
+    k_longitudinal_N_m: 160000.0
+    k_lateral_N_m: 160000.0
+    k_vertical_N_m: 430000.0
+    c_vertical_Ns_m: 20000.0
+    c_lateral_Ns_m: 32000.0
+    k_yaw_bending_Nm_rad: 10500.0
+    anti_roll_bar_Nm_rad: 940000.0
+  traction_rod:
+    k_N_m: 5000000.0
+    c_Ns_m: 25000.0
+  bump_stop:
+    gap_m: 0.025
+    displacement_mm:
+    - 25.0
+    - 30.0
+    - 35.0
+    - 40.0
+    - 45.0
+    - 50.0
+    - 55.0
+    - 60.0
+    - 65.0
+    force_N:
+    - 0.0
+    - 600.0
+    - 1760.0
+    - 3730.0
+    - 6870.0
+    - 11580.0
+    - 17170.0
+    - 29200.0
+    - 230000.0
+  contact:
+    conicity: 0.2
+    friction_coefficient: 0.3
+    flangeway_clearance_m: 0.008
+    flange_stiffness_N_m: 18230000.0
+    flange_damping_Ns_m: 0.0
+    youngs_modulus_Pa: 210000000000.0
+    poisson_ratio: 0.28
+    shear_modulus_Pa: 82000000000.0
+    semi_axis_a_ref_m: 0.0059
+    semi_axis_b_ref_m: 0.0044
+    reference_load_N: 54500.0
+    kalker_c11: 4.55
+    kalker_c22: 4.14
+    kalker_c23: 1.86
+    saturation: shen_hedrick_elkins
+  gravity_m_s2: 9.81
+  sensors:
+    axlebox_y_m: 1.0
+    frame_y_m: 0.75
+    frame_z_m: 0.6
+    carbody_z_m: 1.2
+scenarios:
+  Sc1:
+    category: 0
+    faults: {}
+    description: All dampers nominal
+  Sc2:
+    category: 0
+    faults:
+      1L: 0.75
+    description: 1L - 75% c_nom
+  Sc3:
+    category: 1
+    faults:
+      1L: 0.5
+    description: 1L - 50% c_nom
+  Sc4:
+    category: 2
+    faults:
+      1L: 0.1
+    description: 1L - 10% c_nom
+  Sc5:
+    category: 0
+    faults:
+      1L: 0.75
+      1R: 0.75
+    description: 1L, 1R - 75% c_nom
+  Sc6:
+    category: 1
+    faults:
+      1L: 0.5
+      1R: 0.5
+    description: 1L, 1R - 50% c_nom
+  Sc7:
+    category: 3
+    faults:
+      1L: 0.1
+      1R: 0.1
+    description: 1L, 1R - 10% c_nom
+  Sc8:
+    category: 4
+    description: 8 dampers degraded (arbitrary values of the study)
+    faults:
+      1L: 0.5
+      1R: 0.75
+      2L: 0.5
+      2R: 0.1
+      3L: 0.75
+      3R: 0.5
+      4L: 0.1
+      4R: 0.1
+simulate:
+  campaign: study
+  scenarios: null
+  speeds_kmh:
+  - 100
+  - 160
+  speed_sampling: null
+  seeds:
+  - 0
+  fs_hz: 200.0
+  s_start_m: 0.0
+  s_end_m: null
+  sensor_noise: null
+  payload_variation: null
+  n_jobs: 2
+  overwrite: false
+features:
+  version: study-v1
+  campaign: study
+  sections: null
+  bins:
+    width_hz: 0.22
+    count: 91
+  welch:
+    window: hann
+    segment_s: 10.0
+    overlap: 0.5
+    detrend: linear
+  normalisation: per_channel_max
+  windows:
+    length_m: null
+    overlap: 0.5
+  min_record_s: 2.0
+split:
+  train:
+    sections:
+    - 1
+    - 2
+    - 3
+    - 4
+  val:
+    sections:
+    - 6
+  test:
+    sections:
+    - 5
+model:
+  _target_: damperml.models.TorchClassifier
+  name: mlp1
+  net:
+    _target_: damperml.models.MLP
+    input_shape:
+    - 91
+    - 36
+    hidden:
+    - 1638
+    activation: ReLU
+    dropout: 0.0
+    init: glorot_uniform
+    standardize: false
+  optimizer:
+    _target_: torch.optim.SGD
+    _partial_: true
+    lr: 0.01
+    momentum: 0.0
+trainer:
+  epochs: 1000
+  batch_size: 32
+  early_stopping_patience: null
+  monitor: val_loss
+  min_delta: 0.0
+  restore_best: false
+  device: auto
+scoring:
+  cost:
+    underest: 5.0
+    overest: 1.0
+    scale_with_distance: true
+  scenario_method: vote
+  by_speed: auto
+  multi_section:
+    method: mean_proba
+    group_by:
+    - run_id
+tracking:
+  uri: sqlite:///./mlflow.db
+  artifact_location: ./mlartifacts
+  experiment_name: damperml
+  run_name: mlp1
+  log_model: true
+  registered_model_name: damperml-mlp1
+  metrics_flush_every: 25
+evaluate:
+  model_uri: null
+  subset: all
+  output_dir: null
+  log_to_mlflow: true
+observer:
+  plant:
+    coefficients:
+      Kz: 0.4951
+      Cz: 0.0297
+      Kzy: 0.694
+      Czy: 0.0416
+      Ky: 25.8164
+      Cy: 0.6454
+      Kt: 173.7861
+      Ct: 0.0
+    initial_state:
+    - 0.12
+    - 0.0
+    - 0.01
+    - 0.0
+    - 0.1
+    - 0.0
+  gain:
+    kind: study
+    poles:
+    - -1.0
+    - -2.0
+    - -5.0
+    - -6.0
+    - -9.0
+    - -10.0
+    block_poles:
+      vertical:
+      - -1.0
+      - -2.0
+      lateral:
+      - -5.0
+      - -6.0
+      torsion:
+      - -9.0
+      - -10.0
+  simulation:
+    duration_s: 600.0
+    dt_s: 0.01
+    noise_std:
+    - 0.0
+    - 0.0
+    - 0.0
+    seed: 0
+  faults:
+    shape: pulse
+    pulse_width_s: 0.1
+    events:
+    - output: 0
+      amplitude: 0.5
+      onset_s:
+      - 500.0
+    - output: 1
+      amplitude: -0.6
+      onset_s:
+      - 10.0
+      - 301.0
+    - output: 2
+      amplitude: 0.1
+      onset_s:
+      - 57.0
+  detection:
+    thresholds:
+    - 0.05
+    - 0.05
+    - 0.05
+    start_s: 5.0
+    window_s: 1.0
+    merge_gap_s: 1.0
+  cases:
+    x0:
+      vertical:
+        stiffness: 1.833e-05
+        damping: 0.0
+        printed_damping_ratio: 0.0
+        printed_natural_frequency: 0.0043
+      lateral:
+        stiffness: 2.2e-05
+        damping: 0.0
+        printed_damping_ratio: 0.0
+        printed_natural_frequency: 0.0047
+      torsion:
+        stiffness: 0.067
+        damping: 0.0
+        printed_damping_ratio: 0.0
+        printed_natural_frequency: 0.2602
+    x7:
+      vertical:
+        stiffness: 1.678
+        damping: 1.398
+        printed_damping_ratio: 0.539
+        printed_natural_frequency: 1.295
+      lateral:
+        stiffness: 0.838
+        damping: 0.559
+        printed_damping_ratio: 0.305
+        printed_natural_frequency: 0.915
+    x30:
+      vertical:
+        stiffness: 87.48
+        damping: 72.9
+        printed_damping_ratio: 3.8971
+        printed_natural_frequency: 9.3531
+      lateral:
+        stiffness: 43.74
+        damping: 29.16
+        printed_damping_ratio: 2.2045
+        printed_natural_frequency: 6.6136
