@@ -179,6 +179,7 @@ vehicle:
     flangeway_clearance_m: 0.008
     flange_stiffness_N_m: 18230000.0
     flange_damping_Ns_m: 0.0
+    flange_blend_m: 0.001
     youngs_modulus_Pa: 210000000000.0
     poisson_ratio: 0.28
     shear_modulus_Pa: 82000000000.0
@@ -255,9 +256,11 @@ simulate:
   seeds:
   - 0
   fs_hz: 200.0
+  substeps: 8
   s_start_m: 0.0
   s_end_m: null
   sensor_noise: null
+  payload_kg: 0.0
   payload_variation: null
   n_jobs: 2
   overwrite: false

@@ -9,4 +9,4 @@ speeds_kmh: null
 speed_sampling: {range_kmh: [80.0, 160.0], per_seed: 2}
 seeds: [0, 1, 2, 3, 4, 5, 100, 101]
 sensor_noise: {std_ms2: 0.05}
-payload_variation: {max_fraction: 0.1}
+payload_variation: {max_kg: 4000.0}     # up to ~50 passengers

@@ -6,9 +6,11 @@ speeds_kmh: [100, 160]
 speed_sampling: null       # or {range_kmh: [lo, hi], per_seed: n}: speeds drawn per seed
 seeds: [0]
 fs_hz: 200.0               # output sampling rate [Hz]
+substeps: 8                # integrator steps per output sample (docs/vehicle.md: accuracy)
 s_start_m: 0.0
 s_end_m: null              # null = whole track
 sensor_noise: null         # or {std_ms2: 0.05}: white noise on every channel [m/s^2]
-payload_variation: null    # or {max_fraction: 0.1}: carbody mass scaled by U[1-f, 1+f] per run
+payload_kg: 0.0            # extra carbody mass [kg] on top of the empty benchmark coach
+payload_variation: null    # or {max_kg: 4000}: payload_kg + U[0, max_kg] per (seed, speed)
 n_jobs: 2                  # worker processes; one batch = all scenarios of one (seed, speed)
 overwrite: false           # a run file whose inputs changed is an error unless true

@@ -43,7 +43,7 @@ class RunSpec:
     scenario: Scenario
     speed_kmh: float
     seed: int
-    payload_factor: float
+    payload_kg: float
     input_hash: str
     path: Path
     meta: dict = field(default_factory=dict)
@@ -77,7 +77,7 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
     Returns
     -------
     list of list of RunSpec
-        One inner list per (seed, speed, payload) batch, sharing time grid and irregularities.
+        One inner list per (seed, speed) batch, sharing time grid and irregularities.
 
     Raises
     ------
@@ -101,26 +101,30 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
         "s_start_m": float(sim.s_start_m),
         "s_end_m": None if sim.s_end_m is None else float(sim.s_end_m),
         "sensor_noise": OmegaConf.to_container(sim.sensor_noise) if sim.sensor_noise else None,
+        "substeps": int(sim.substeps),
         "damperml_version": damperml.__version__,
     }
     out_dir = Path(cfg.paths.raw_dir) / str(sim.campaign)
     batches = []
     for seed in seeds:
         for speed in _speeds_for_seed(sim, seed):
-            payload = 1.0
+            payload = float(sim.payload_kg)
+            if not payload >= 0:
+                raise ValueError(f"simulate.payload_kg = {payload!r} must be >= 0 [kg]")
             if sim.payload_variation:
-                f = float(sim.payload_variation.max_fraction)
-                if not 0 <= f < 1:
-                    raise ValueError(f"simulate.payload_variation.max_fraction = {f!r} must be in [0, 1)")
+                extra = float(sim.payload_variation.max_kg)
+                if not extra >= 0:
+                    raise ValueError(f"simulate.payload_variation.max_kg = {extra!r} must be >= 0")
+                # Own stream per (seed, speed): reproducible and independent of the run order.
                 rng = np.random.default_rng([seed, int(round(speed * 10)), 0xB0D7])
-                payload = round(float(rng.uniform(1 - f, 1 + f)), 4)
+                payload = round(payload + float(rng.uniform(0.0, extra)), 1)
             batch = []
             for name in names:
                 sc = all_scenarios[name]
                 inputs = dict(common, scenario=name, damper_fractions=list(sc.fractions()),
-                              speed_kmh=speed, seed=seed, payload_factor=payload)
+                              speed_kmh=speed, seed=seed, payload_kg=payload)
                 h = run_input_hash(inputs)
-                run_id = f"{name}_v{speed:g}_seed{seed}" + (f"_p{payload:g}" if payload != 1.0 else "")
+                run_id = f"{name}_v{speed:g}_seed{seed}" + (f"_p{payload:g}kg" if payload else "")
                 meta = {
                     "run_id": run_id,
                     "campaign": str(sim.campaign),
@@ -129,9 +133,10 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
                     "damper_fractions": dict(zip(damperml.scenarios.DAMPERS, sc.fractions())),
                     "speed_kmh": speed,
                     "seed": seed,
-                    "payload_factor": payload,
+                    "payload_kg": payload,
                     "track": str(cfg.track.get("name", "track")),
-                    "irregularity": str(cfg.irregularity.get("name", "irregularity")),
+                    "irregularity": str(cfg.irregularity.get("name")
+                                        or cfg.irregularity.get("spectrum", {}).get("name", "")),
                     "fs_hz": float(sim.fs_hz),
                     "sensor_noise": common["sensor_noise"],
                     "input_hash": h,
@@ -177,7 +182,7 @@ def run_batch(cfg_yaml: str, batch: list[RunSpec]) -> list[str]:
     sim = cfg.simulate
     layout = load_track(cfg.track)
     irregularities = load_irregularities(cfg.irregularity, seed=batch[0].seed)
-    model = CoachModel.from_config(cfg.vehicle, payload_factor=batch[0].payload_factor)
+    model = CoachModel.from_config(OmegaConf.to_container(cfg.vehicle, resolve=True))
     noise = None
     if sim.sensor_noise:
         noise = float(sim.sensor_noise.std_ms2)
@@ -187,7 +192,8 @@ def run_batch(cfg_yaml: str, batch: list[RunSpec]) -> list[str]:
         [spec.scenario.fractions() for spec in batch],
         fs_hz=float(sim.fs_hz), s_start_m=float(sim.s_start_m),
         s_end_m=None if sim.s_end_m is None else float(sim.s_end_m),
-        sensor_noise=noise, rng=rng,
+        sensor_noise=noise, rng=rng, substeps=int(sim.substeps),
+        payload_kg=batch[0].payload_kg, run_names=[spec.run_id for spec in batch],
     )
     sections = [[int(sec.number), float(sec.start_m), float(sec.end_m)] for sec in layout.sections]
     for spec, result in zip(batch, results):

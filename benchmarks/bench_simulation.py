@@ -1,0 +1,187 @@
+"""Benchmark of the coach simulator (issue 3, section 6).
+
+Reports and writes to ``benchmarks/results/bench_simulation.json``:
+
+* wall time and peak memory (process peak RSS) of the default dataset: Sc1-Sc8 at 100 and
+  160 km/h over the whole 7725 m Zmigrod track, one irregularity realisation;
+* speed-up over ``scipy.integrate.solve_ivp`` (Radau) on the same equations and segment (a
+  curve with flange contact and a faulty damper), with the accuracy of both against a tight
+  Radau solution, so the comparison is at (at least) equal accuracy;
+* how the wall time grows with track length and with the number of runs per batch.
+
+Usage: ``.venv/bin/python benchmarks/bench_simulation.py [--quick]``. The machine is shared
+with other jobs: timings vary by tens of percent from run to run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from damperml.scenarios import scenarios_from_config
+from damperml.simulation import reference_solve_ivp, simulate, simulate_batch
+from damperml.track import TrackIrregularities, load_track
+from damperml.vehicle import load_vehicle
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _fractions():
+    with open(ROOT / "conf" / "scenarios" / "study.yaml") as fh:
+        scen = scenarios_from_config(yaml.safe_load(fh))
+    return list(scen), [s.fractions() for s in scen.values()]
+
+
+def _one_speed(speed: float) -> tuple[float, float]:
+    """Worker: simulate the 8 scenarios at one speed; return (wall, cpu) seconds."""
+    model, track, irr = load_vehicle(), load_track("zmigrod"), TrackIrregularities(seed=0)
+    names, fracs = _fractions()
+    w0, c0 = time.perf_counter(), time.process_time()
+    simulate_batch(model, track, irr, speed, fracs, run_names=names)
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
+def _fit_linear(x, y):
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    slope, intercept = np.polyfit(x, y, 1)
+    resid = y - (slope * x + intercept)
+    r2 = 1 - resid.var() / y.var()
+    return float(slope), float(intercept), float(r2)
+
+
+def main() -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="shorter scaling and reference runs")
+    args = parser.parse_args()
+    model = load_vehicle()
+    track = load_track("zmigrod")
+    irr = TrackIrregularities(seed=0)
+    names, fracs = _fractions()
+    # warm-up: numba compile (cached on disk afterwards)
+    simulate(model, track, irr, 100.0, s_end_m=10.0)
+    out: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                             "load_average_at_start": os.getloadavg(),
+                             "note": "2-core machine shared with other jobs; timings vary"}}
+
+    # 1. default dataset ---------------------------------------------------------------------
+    t0, c0 = time.perf_counter(), time.process_time()
+    per_speed = {}
+    for speed in (100.0, 160.0):
+        t1 = time.perf_counter()
+        runs = simulate_batch(model, track, irr, speed, fracs, run_names=names)
+        per_speed[str(speed)] = time.perf_counter() - t1
+        n_samples = len(runs[0].time_s)
+        del runs
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # the same on both cores: one process per speed
+    from concurrent.futures import ProcessPoolExecutor
+
+    t1 = time.perf_counter()
+    with ProcessPoolExecutor(2) as pool:
+        par = list(pool.map(_one_speed, (100.0, 160.0)))
+    wall_par = time.perf_counter() - t1
+    out["default_dataset"] = {"runs": 16, "track_m": track.length_m, "wall_s": wall,
+                              "cpu_s": cpu, "wall_s_per_speed": per_speed,
+                              "wall_s_two_processes": wall_par,
+                              "worker_wall_cpu_s": par, "peak_rss_MB": peak_mb,
+                              "samples_per_run_160kmh": n_samples, "target_wall_s": 20.0,
+                              "load_average_after": os.getloadavg()}
+    print(f"default dataset (16 runs x 7725 m): {wall:.1f} s wall ({cpu:.1f} s CPU) in one "
+          f"process, {wall_par:.1f} s on two processes; peak RSS {peak_mb:.0f} MB "
+          f"(per speed: {per_speed})")
+
+    # 2. speed-up over solve_ivp ---------------------------------------------------------------
+    # curve entry: tangent, transition (flange contact begins), circular curve; irregularities
+    seg = {"s_start_m": 100.0, "s_end_m": 130.0 if args.quick else 250.0}
+    fault = {"1L": 0.1}
+    t1 = time.perf_counter()
+    _, x_tight = reference_solve_ivp(model, track, irr, 160.0, fault, rtol=1e-8, atol=1e-10, **seg)
+    t_tight = time.perf_counter() - t1
+    scale = np.abs(x_tight).max(axis=0) + 1e-12
+    ours_rows = []
+    for sub in (5, 8, 10, 20):
+        t1 = time.perf_counter()
+        ours = simulate(model, track, irr, 160.0, fault, keep_states=True, substeps=sub, **seg)
+        t_ours = time.perf_counter() - t1
+        err = float((np.abs(ours.states - x_tight).max(axis=0) / scale).max())
+        ours_rows.append({"substeps": sub, "wall_s": t_ours, "max_rel_error": err})
+        print(f"ours, {sub} substeps: {t_ours:.3f} s, error {err:.2e}")
+    ref_rows = []
+    for rtol in (1e-2, 1e-3, 1e-4, 1e-5):
+        t1 = time.perf_counter()
+        _, x_ref = reference_solve_ivp(model, track, irr, 160.0, fault, rtol=rtol,
+                                       atol=rtol * 1e-2, **seg)
+        t_ref = time.perf_counter() - t1
+        err = float((np.abs(x_ref - x_tight).max(axis=0) / scale).max())
+        ref_rows.append({"rtol": rtol, "wall_s": t_ref, "max_rel_error": err})
+        print(f"solve_ivp Radau rtol={rtol:g}: {t_ref:.2f} s, error {err:.2e}")
+    pairs = []
+    for row in ours_rows:
+        # the cheapest reference at least as accurate as ours (else the most accurate one)
+        ok = [r for r in ref_rows if r["max_rel_error"] <= row["max_rel_error"]]
+        ref = min(ok, key=lambda r: r["wall_s"]) if ok else min(ref_rows, key=lambda r: r["max_rel_error"])
+        pairs.append({"substeps": row["substeps"], "reference_rtol": ref["rtol"],
+                      "speedup": ref["wall_s"] / row["wall_s"]})
+        print(f"speed-up at equal accuracy ({row['substeps']} substeps vs Radau rtol "
+              f"{ref['rtol']:g}): {ref['wall_s'] / row['wall_s']:.0f}x")
+    out["speedup"] = {"segment": seg, "speed_kmh": 160.0, "fault": fault,
+                      "flange_contact": bool(ours.extra["flange_contact"].any()),
+                      "error_measure": "max over states of max|x - x_tight| / max|x_tight|",
+                      "reference_tight": {"rtol": 1e-8, "wall_s": t_tight},
+                      "ours": ours_rows, "references": ref_rows, "equal_accuracy": pairs,
+                      "target_speedup": 50.0}
+
+    # 3. scaling -----------------------------------------------------------------------------
+    lengths = [250.0, 500.0, 1000.0] if args.quick else [500.0, 1000.0, 2000.0, 4000.0]
+    times = []
+    for length in lengths:  # best of 2 (shared machine)
+        best = np.inf
+        for _ in range(2):
+            t1 = time.perf_counter()
+            simulate_batch(model, track, irr, 160.0, fracs, s_end_m=length)
+            best = min(best, time.perf_counter() - t1)
+        times.append(best)
+    slope, icpt, r2 = _fit_linear(lengths, times)
+    out["scaling_length"] = {"runs": 8, "speed_kmh": 160.0, "length_m": lengths, "wall_s": times,
+                             "fit_s_per_km": slope * 1000, "fit_intercept_s": icpt, "r2": r2}
+    print(f"length scaling (8 runs, 160 km/h): {dict(zip(lengths, np.round(times, 2)))}; "
+          f"{slope * 1000:.2f} s/km + {icpt:.2f} s, R^2 = {r2:.4f}")
+    counts = [1, 2, 4, 8]
+    times_n = []
+    for n in counts:
+        best = np.inf
+        for _ in range(2):
+            t1 = time.perf_counter()
+            simulate_batch(model, track, irr, 160.0, fracs[:n], s_end_m=1000.0)
+            best = min(best, time.perf_counter() - t1)
+        times_n.append(best)
+    slope_n, icpt_n, r2_n = _fit_linear(counts, times_n)
+    out["scaling_runs"] = {"length_m": 1000.0, "runs": counts, "wall_s": times_n,
+                           "fit_s_per_run": slope_n, "fit_intercept_s": icpt_n, "r2": r2_n}
+    print(f"runs scaling (1000 m): {dict(zip(counts, np.round(times_n, 2)))}; "
+          f"{slope_n:.2f} s/run + {icpt_n:.2f} s")
+
+    res_dir = ROOT / "benchmarks" / "results"
+    res_dir.mkdir(parents=True, exist_ok=True)
+    target = res_dir / "bench_simulation.json"
+    with tempfile.NamedTemporaryFile("w", dir=res_dir, delete=False, suffix=".tmp") as fh:
+        json.dump(out, fh, indent=2)
+        tmp = fh.name
+    os.replace(tmp, target)
+    print(f"wrote {target}")
+    return out
+
+
+if __name__ == "__main__":
+    main()

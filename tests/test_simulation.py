@@ -1,0 +1,246 @@
+"""Time-domain simulator: closed forms on ideal tracks, rail following, an independent solver."""
+
+import numpy as np
+import pytest
+
+from damperml.channels import CHANNELS
+from damperml.simulation import (
+    InputProfile,
+    reference_solve_ivp,
+    sensor_matrices,
+    simulate,
+    simulate_batch,
+)
+from damperml.track import TrackIrregularities, load_track
+from damperml.vehicle import load_vehicle
+
+G = 9.81
+B0 = 0.75
+
+
+class ConstantCurve:
+    """Stand-in layout: one curve (or tangent) of constant curvature and cant everywhere."""
+
+    def __init__(self, radius_m=None, cant_m=0.0, length_m=400.0):
+        self.k = 0.0 if radius_m is None else 1.0 / radius_m
+        self.c = cant_m
+        self.length_m = length_m
+
+    def curvature(self, s):
+        return np.full(np.shape(s), self.k)
+
+    def cant(self, s):
+        return np.full(np.shape(s), self.c)
+
+    def heading(self, s):
+        return self.k * np.asarray(s, dtype=float)
+
+
+class BadIrregularity:
+    """Irregularity object with a value that is non-finite or absurd (1 m) beyond 30 m."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def evaluate(self, s):
+        s = np.asarray(s, dtype=float)
+        bad = np.where(s > 30.0, self.value, 0.0)
+        zero = np.zeros_like(s)
+        out = {f"{c}{d}": zero for c in ("z_left", "z_right", "y_left", "y_right")
+               for d in ("", "_d1", "_d2")}
+        out["y_left"] = out["y_right"] = bad
+        return out
+
+
+@pytest.fixture(scope="module")
+def coach():
+    return load_vehicle()
+
+
+@pytest.fixture(scope="module")
+def zmigrod():
+    return load_track("zmigrod")
+
+
+def test_straight_ideal_track_gives_no_motion(coach):
+    r = simulate(coach, ConstantCurve(), None, 160.0, s_end_m=60.0)
+    assert r.acc.shape == (len(r.time_s), len(CHANNELS)) == (int(60 / (160 / 3.6) * 200) + 1, 36)
+    assert np.abs(r.acc).max() < 1e-9
+    assert not r.extra["flange_contact"].any()
+    assert np.allclose(r.extra["wheel_force_z_N"], coach.static_wheel_load_N, rtol=1e-9)
+    assert np.allclose(r.distance_m, r.time_s * 160 / 3.6)
+
+
+@pytest.mark.parametrize("speed_kmh", [100.0, 160.0])
+def test_steady_curve_quasi_static_lateral_acceleration(coach, speed_kmh):
+    radius, cant = 600.0, 0.15
+    r = simulate(coach, ConstantCurve(radius, cant), None, speed_kmh, s_start_m=20, s_end_m=60.0)
+    v = speed_kmh / 3.6
+    a_nc = v**2 / radius - G * cant / (2 * B0)
+    for ch in ("carbody_1_y", "carbody_2_y", "frame_1L_y", "axlebox_4R_y"):
+        assert r.acc[:, CHANNELS.index(ch)].mean() == pytest.approx(a_nc, rel=2e-3), ch
+    vertical = [i for i, c in enumerate(CHANNELS) if c.endswith("_z")]
+    assert np.abs(r.acc[:, vertical]).max() < 1e-6  # steady: no vertical acceleration
+    # vertical equilibrium: the wheel loads carry the weight
+    assert r.extra["wheel_force_z_N"].sum(axis=1) == pytest.approx(coach.total_mass_kg * G, rel=1e-6)
+    # lateral equilibrium: the rails' lateral forces balance m * a_nc of the whole vehicle
+    assert r.extra["wheel_force_y_N"].sum(axis=1).mean() == pytest.approx(
+        coach.total_mass_kg * a_nc, rel=0.02)
+    # the stiff primary yaw keeps the bogies from steering: the leading wheelset of each bogie
+    # runs on its outer (right) flange in R = 600 m; at 160 km/h (a_nc ~ 2.3 m/s^2) the
+    # trailing ones too; an inner (left) flange never touches
+    flange = r.extra["flange_contact"]
+    assert flange[:, [1, 5]].all() and not flange[:, [0, 2, 4, 6]].any()
+    assert flange[:, [3, 7]].all() if speed_kmh == 160.0 else not flange[:, [3, 7]].any()
+
+
+def test_axlebox_vertical_follows_the_rail(coach, zmigrod):
+    irr = TrackIrregularities(seed=3)
+    speed = 100.0
+    r = simulate(coach, zmigrod, irr, speed, s_start_m=3100, s_end_m=3140)
+    v = speed / 3.6
+    x1 = coach.bodies["ws1"].x_m
+    rails = irr.evaluate(r.distance_m + x1)
+    zc = 0.5 * (rails["z_left_d2"] + rails["z_right_d2"])
+    roll = (rails["z_left_d2"] - rails["z_right_d2"]) / (2 * B0)
+    expected_left = v**2 * (zc + 1.0 * roll)  # axlebox 1.0 m left of the centreline
+    got = r.acc[:, CHANNELS.index("axlebox_1L_z")]
+    assert np.abs(got - expected_left).max() < 0.01 * np.abs(expected_left).max()
+    assert np.corrcoef(got, expected_left)[0, 1] > 0.9999
+
+
+def test_integrator_matches_solve_ivp_radau_in_flange_contact(coach, zmigrod):
+    """Same equations, Radau at rtol 1e-7: curve at 160 km/h (leading wheelset flanging),
+    irregularities, damper 1L at 10 %. Tolerance: 1 % of each state's range (default 8
+    substeps), and the error falls by > 3x with twice the substeps (second order)."""
+    irr = TrackIrregularities(seed=1)
+    kw = {"s_start_m": 600.0, "s_end_m": 610.0}
+    fr = {"1L": 0.1}
+    t_ref, x_ref = reference_solve_ivp(coach, zmigrod, irr, 160.0, fr, rtol=1e-7, atol=1e-9, **kw)
+    rng_ = np.abs(x_ref).max(axis=0) + 1e-12
+    errs = []
+    for sub in (8, 16):
+        r = simulate(coach, zmigrod, irr, 160.0, fr, substeps=sub, keep_states=True, **kw)
+        assert np.allclose(r.time_s, t_ref)
+        errs.append((np.abs(r.states - x_ref).max(axis=0) / rng_).max())
+        if sub == 8:
+            assert r.extra["flange_contact"][:, 1].all()
+            lat = CHANNELS.index("carbody_1_y")
+            # cant deficiency 2.31 m/s^2 plus the alignment-driven sway over 0.23 s
+            assert abs(r.acc[:, lat].mean() - ((160 / 3.6) ** 2 / 600 - G * 0.15 / 1.5)) < 0.5
+    assert errs[0] < 0.01, errs
+    assert errs[1] < errs[0] / 3, errs
+
+
+def test_batch_equals_single_runs_and_faults_matter(coach, zmigrod):
+    irr = TrackIrregularities(seed=2)
+    kw = {"s_start_m": 6500.0, "s_end_m": 6530.0}
+    nominal, faulty = simulate_batch(coach, zmigrod, irr, 160.0, [None, {"1L": 0.1, "1R": 0.1}], **kw)
+    single = simulate(coach, zmigrod, irr, 160.0, {"1L": 0.1, "1R": 0.1}, **kw)
+    assert np.allclose(single.acc, faulty.acc, rtol=1e-10, atol=1e-12)
+    frame = CHANNELS.index("frame_1L_z")
+    rear = CHANNELS.index("frame_4L_z")
+    d_front = np.std(faulty.acc[:, frame] - nominal.acc[:, frame]) / np.std(nominal.acc[:, frame])
+    d_rear = np.std(faulty.acc[:, rear] - nominal.acc[:, rear]) / np.std(nominal.acc[:, rear])
+    assert d_front > 0.01 and d_rear < d_front / 5  # the fault shows where the damper is
+    arrays = faulty.arrays()
+    assert arrays["acc"].shape == faulty.acc.shape and list(arrays["channels"]) == list(CHANNELS)
+    for key in ("wheel_force_y_N", "wheel_force_z_N", "creep_force_x_N", "creep_force_y_N",
+                "creepage_x", "creepage_y", "flange_contact"):
+        assert arrays[key].shape == (len(faulty.time_s), 8)
+
+
+def test_sensor_noise_level(coach):
+    clean = simulate(coach, ConstantCurve(), None, 100.0, s_end_m=50.0)
+    noisy = simulate(coach, ConstantCurve(), None, 100.0, s_end_m=50.0, sensor_noise=0.05, rng=1)
+    assert np.std(noisy.acc - clean.acc) == pytest.approx(0.05, rel=0.05)
+
+
+def test_sensor_points_move_with_their_bodies(coach):
+    sq, sr, _ = sensor_matrices(coach)
+    carbody_y = CHANNELS.index("carbody_1_y")
+    assert sq[carbody_y, coach.idx("carbody_y")] == 1.0
+    assert sq[carbody_y, coach.idx("carbody_yaw")] == pytest.approx(coach.a_bogie)
+    ax = CHANNELS.index("axlebox_2R_z")
+    assert sr[ax, 2] == 1.0 and sr[ax, 3] == pytest.approx(-1.0)  # z - 1.0 m * roll
+
+
+def test_bad_inputs_raise(coach, zmigrod):
+    track = ConstantCurve()
+    with pytest.raises(ValueError, match="speed_kmh"):
+        simulate(coach, track, None, 0.0, s_end_m=10)
+    with pytest.raises(ValueError, match="critical"):
+        simulate(coach, track, None, 300.0, s_end_m=10)
+    with pytest.raises(ValueError, match="unknown damper"):
+        simulate(coach, track, None, 100.0, {"9L": 0.5}, s_end_m=10)
+    with pytest.raises(ValueError, match=r"outside \[0"):
+        simulate(coach, track, None, 100.0, {"1L": 1.7}, s_end_m=10)
+    with pytest.raises(ValueError, match="segment"):
+        simulate(coach, track, None, 100.0, s_start_m=50.0, s_end_m=10.0)
+    with pytest.raises(ValueError, match="fs_hz"):
+        simulate(coach, track, None, 100.0, s_end_m=10, fs_hz=0)
+    with pytest.raises(ValueError, match="non-finite"):
+        simulate(coach, track, BadIrregularity(np.nan), 100.0, s_end_m=60.0)
+    with pytest.raises(RuntimeError, match="Sc9.*diverged"):
+        simulate_batch(coach, track, BadIrregularity(1.0), 100.0, [None], s_end_m=60.0,
+                       run_names=["Sc9"])
+
+
+def test_input_profile_curve_geometry(coach):
+    """Track-frame offsets of a body at distance a on a constant curve: kappa a^2/2, kappa a."""
+    k = 1 / 600
+    prof = InputProfile(coach, ConstantCurve(600.0), None, 30.0, 100.0, 120.0)
+    w, _, _ = prof(np.array([110.0]))
+    from damperml.vehicle import INPUT_NAMES
+    a = coach.bodies["ws1"].x_m
+    assert w[0, INPUT_NAMES.index("ws1_frame_y")] == pytest.approx(k * a**2 / 2, rel=1e-3)
+    assert w[0, INPUT_NAMES.index("ws1_frame_yaw")] == pytest.approx(k * a, rel=1e-6)
+    assert w[0, INPUT_NAMES.index("carbody_anc")] == pytest.approx(30.0**2 * k)
+
+
+def test_s_curve_outer_wheel_flanges_and_stays_below_nadal(coach):
+    from damperml.contact import nadal_limit
+    from damperml.simulation import s_curve_comparison
+
+    layout = load_track("s_curve")
+    table, runs = s_curve_comparison(coach, layout, None, 50.0)
+    nominal = runs["nominal"]
+    s = nominal.distance_m + coach.bodies["ws1"].x_m  # leading wheelset position
+    flange = nominal.extra["flange_contact"]
+    left_curve = (s > 20) & (s < 35)   # curve to the left: outer wheel 1R
+    right_curve = (s > 66) & (s < 81)  # curve to the right: outer wheel 1L
+    assert flange[left_curve, 1].all() and not flange[left_curve, 0].any()
+    assert flange[right_curve, 0].all() and not flange[right_curve, 1].any()
+    yq = np.abs(nominal.extra["wheel_force_y_N"][:, :2] / nominal.extra["wheel_force_z_N"][:, :2])
+    assert yq.max() < nadal_limit(70.0, 0.3)
+    assert set(table.quantity) == {"lateral_force", "Y/Q", "wear_number"}
+    assert len(table) == 3 * 2 * 4 and np.isfinite(table.change_percent).all()
+
+
+def test_eigenvalue_figure_has_all_eigenvalues(coach):
+    from damperml.vehicle import eigenvalue_figure
+
+    faulty = coach.with_damper_fractions({"1L": 0.1, "1R": 0.1})
+    fig = eigenvalue_figure(coach, faulty, 160.0)
+    ax_re, ax_im = fig.axes
+    assert [len(line.get_xdata()) for line in ax_re.lines] == [52, 52]
+    assert [len(line.get_xdata()) for line in ax_im.lines] == [26, 26]
+
+
+def test_random_payload_and_speed_variation(coach):
+    track = ConstantCurve(600.0, 0.15)
+    kw = {"s_start_m": 20.0, "s_end_m": 40.0}
+    runs = simulate_batch(coach, track, None, 100.0, [None, None], payload_std_kg=2000.0,
+                          speed_std_kmh=5.0, rng=7, **kw)
+    p0, p1 = (r.meta["payload_kg"] for r in runs)
+    assert p0 != p1 and p0 >= 0 and p1 >= 0
+    v = runs[0].meta["speed_kmh"]
+    assert v != 100.0 and v == runs[1].meta["speed_kmh"]
+    # each run still carries its own weight and reads its own cant deficiency
+    for r in runs:
+        weight = (coach.total_mass_kg + r.meta["payload_kg"]) * G
+        assert r.extra["wheel_force_z_N"].sum(axis=1) == pytest.approx(weight, rel=1e-6)
+        a_nc = (v / 3.6) ** 2 / 600 - G * 0.15 / 1.5
+        assert r.acc[:, CHANNELS.index("carbody_1_y")].mean() == pytest.approx(a_nc, rel=2e-3)
+    same = simulate_batch(coach, track, None, 100.0, [None], rng=7, **kw)[0]
+    assert same.meta["payload_kg"] == 0.0 and same.meta["speed_kmh"] == 100.0
