@@ -454,3 +454,35 @@ observer:
         damping: 29.16
         printed_damping_ratio: 2.2045
         printed_natural_frequency: 6.6136
+coach_observer:
+  campaign: study
+  sections:
+  - 5
+  hypotheses: scenarios
+  decision: log_likelihood
+  reference: null
+  noise_scales:
+  - 1.0
+  - 2.0
+  - 4.0
+  - 8.0
+  window_m: 100.0
+  aggregate: trimmed
+  trim: 0.2
+  burn_in_s: 3.0
+  curving: true
+  curving_step_ms2: 0.05
+  model:
+    spectrum: null
+    dofs: null
+    channels: null
+    wavelength_min_m: 5.0
+    lowpass_order: 2
+    model_error_acc: 0.001
+    model_error_rot: 0.001
+    sensor_noise_ms2: 0.002
+    lateral_bias_rate: 0.01
+  mlflow:
+    log: true
+    run_name: coach_observer-kf_bank
+  output_dir: null

@@ -16,6 +16,7 @@ defaults:
   - scoring: default
   - tracking: default
   - observer: default
+  - coach_observer: default
   - experiment: null
 
 seed: 0
