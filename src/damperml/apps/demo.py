@@ -1,0 +1,145 @@
+"""``damperml-demo``: the whole study end to end on the embedded defaults (``make demo``).
+
+1. Track (section 5): layout figures, irregularity statistics next to Tab. 3 and Tab. 4.
+2. Quarter wagon (section 3): the gains of Fig. 2.
+3. Coach (section 6): modes and critical speed, eigenvalues (Fig. 8), the S-curve safety
+   analysis (Figs. 5-7), PSDs nominal vs faulty (Figs. 9-14).
+4. The study's dataset: simulate Sc1-Sc8 at 100 and 160 km/h, PSD features per section.
+5. The study's networks (1, 2, 3 hidden layers, section 7) trained with its protocol and
+   scored per scenario like Tab. 7-9, all logged to MLflow under one parent run, then each
+   registered model evaluated on the dataset.
+6. The model-based alternative: the Kalman-filter bank on the same runs (section 5).
+
+Figures and tables go to ``${paths.figures_dir}``; runs, features and the MLflow store as in
+the stage apps. Arguments are Hydra overrides of the root config, e.g.
+``damperml-demo trainer.epochs=50``. Every stage skips work whose outputs exist unchanged.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig, OmegaConf
+
+log = logging.getLogger("damperml.demo")
+
+CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
+STUDY_MODELS = ("mlp1", "mlp2", "mlp3")
+
+
+@contextmanager
+def _step(title: str):
+    print(f"\n=== {title} ===", flush=True)
+    t0 = time.perf_counter()
+    yield
+    print(f"--- {title}: {time.perf_counter() - t0:.1f} s", flush=True)
+
+
+def _save(fig, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=120, bbox_inches="tight")
+    os.replace(tmp, path)
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
+def compose_config(overrides: list[str] | None = None) -> DictConfig:
+    """The root config with the study's experiment and the given overrides."""
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose("config", overrides=["experiment=paper", *(overrides or [])])
+
+
+def physics_analyses(cfg: DictConfig, figures: Path) -> None:
+    """Steps 1-3: track, quarter wagon, coach modes and the section-6 analyses."""
+    from damperml import analysis, quarter_wagon, track, vehicle
+    from damperml.simulation import critical_speed_kmh
+
+    with _step("1. Track and irregularities (Tab. 2-4)"):
+        for name in ("zmigrod", "s_curve"):
+            _save(track.plot_layout(track.load_track(name)), figures / f"track_{name}.png")
+        irr = track.load_irregularities(cfg.irregularity, seed=int(cfg.seed))
+        table = track.compare_with_paper(irr).round(2)
+        table.to_csv(figures / "irregularity_statistics.csv")
+        print(table.to_string())
+    with _step("2. Quarter wagon (eqs. 4 and 6, Fig. 2)"):
+        _save(quarter_wagon.plot_gains(), figures / "fig02_quarter_wagon_gains.png")
+    with _step("3. Coach: modes, critical speed, S-curve, eigenvalues, PSDs (Figs. 5-14)"):
+        model = vehicle.CoachModel.from_config(OmegaConf.to_container(cfg.vehicle, resolve=True))
+        modes = vehicle.modes_table(model, 160.0)
+        print(modes[["name", "frequency_hz", "damping_ratio"]].round(3).head(20).to_string())
+        print(f"critical (hunting) speed of the nominal coach: {critical_speed_kmh(model):.1f} km/h")
+        out = analysis.save_study_figures(figures, model=model,
+                                          features=OmegaConf.to_container(cfg.features))
+        print(out["s_curve"].round(3).to_string())
+
+
+def study_pipeline(cfg: DictConfig, figures: Path) -> dict:
+    """Steps 4-6: simulate, features, the three networks, evaluation, the observer bank."""
+    import mlflow
+
+    from damperml import tracking
+    from damperml.apps.detect import detect
+    from damperml.apps.evaluate import evaluate
+    from damperml.apps.features import run as build_features
+    from damperml.apps.simulate import simulate_campaign
+    from damperml.apps.train import train
+
+    results = {}
+    with _step("4. Simulate the study's dataset (Sc1-Sc8 x 100/160 km/h)"):
+        simulate_campaign(cfg)
+    with _step("4. PSD features (91 x 36 per run and section)"):
+        build_features(cfg)
+    uri = tracking.tracking_uri(cfg)
+    tracking.check_tracking_uri(uri)
+    mlflow.set_tracking_uri(uri)
+    exp_id = tracking.get_or_create_experiment(uri, str(cfg.tracking.experiment_name),
+                                               cfg.tracking.get("artifact_location"))
+    parent = mlflow.MlflowClient().create_run(exp_id, run_name="demo: paper protocol",
+                                              tags={"damperml.kind": "demo"})
+    os.environ[tracking.ENV_PARENT_RUN] = parent.info.run_id
+    status = "FAILED"
+    try:
+        for name in STUDY_MODELS:
+            with _step(f"5. Train {name} with the study's protocol (Tab. 7-9)"):
+                mcfg = compose_config([f"model={name}", *sys.argv[1:]])
+                results[name] = train(mcfg)
+        status = "FINISHED"
+    finally:
+        os.environ.pop(tracking.ENV_PARENT_RUN, None)
+        mlflow.MlflowClient().set_terminated(parent.info.run_id, status)
+    for name in STUDY_MODELS:
+        with _step(f"5. Evaluate the registered damperml-{name} on section 5"):
+            ecfg = compose_config([f"model={name}", f"evaluate.model_uri=models:/damperml-{name}/latest",
+                                   "evaluate.subset=test", f"evaluate.output_dir={figures / 'evaluate' / name}",
+                                   *sys.argv[1:]])
+            evaluate(ecfg)
+    with _step("6. Model-based: Kalman-filter bank on the same runs (section 5)"):
+        ocfg = compose_config([f"coach_observer.output_dir={figures / 'coach_observer'}", *sys.argv[1:]])
+        results["observer"] = detect(ocfg)
+    return results
+
+
+def main() -> None:
+    """Console entry point of ``damperml-demo``."""
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    cfg = compose_config(sys.argv[1:])
+    figures = Path(cfg.paths.figures_dir).resolve()
+    figures.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    physics_analyses(cfg, figures)
+    study_pipeline(cfg, figures)
+    store = Path(Path(cfg.paths.root_dir).resolve(), "mlflow.db")
+    print(f"\nDone in {time.perf_counter() - t0:.0f} s. Figures and tables: {figures}")
+    print(f"Compare the runs in the MLflow UI:\n  .venv/bin/mlflow ui --backend-store-uri sqlite:///{store}")
