@@ -13,17 +13,8 @@ from hydra.utils import instantiate
 from damperml import models
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
-ALL_MODELS = [
-    "mlp1",
-    "mlp2",
-    "mlp3",
-    "mlp1_std",
-    "cnn1d",
-    "svm_linear",
-    "knn1",
-    "logreg",
-    "random_forest",
-]
+ALL_MODELS = sorted(p.stem for p in Path(CONF, "model").glob("*.yaml"))
+"""Every model config of the group: a new one is tested without editing this file."""
 
 
 @dataclass

@@ -12,6 +12,7 @@ from hydra.errors import HydraException, MissingConfigException
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
+from test_models import ALL_MODELS
 from test_tracking import sqlite_store, write_dataset
 
 from damperml import data, models, tracking
@@ -90,17 +91,7 @@ def test_experiment_configs_compose(project):
     assert (choices["features"], choices["split"], choices["simulate"]) == ("extended",) * 3
     assert ext.trainer.early_stopping_patience >= 1 and ext.trainer.restore_best
     assert ext.tracking.experiment_name == "damperml-extended"
-    for name in (
-        "mlp1",
-        "mlp2",
-        "mlp3",
-        "mlp1_std",
-        "cnn1d",
-        "svm_linear",
-        "knn1",
-        "logreg",
-        "random_forest",
-    ):
+    for name in ALL_MODELS:
         assert isinstance(train_app.build_model(cfg_for(root, f"model={name}")), models.Classifier)
 
 
