@@ -7,6 +7,12 @@ defaults:
 campaign: extended
 speeds_kmh: null
 speed_sampling: {range_kmh: [80.0, 160.0], per_seed: 2}
-seeds: [0, 1, 2, 3, 4, 5, 100, 101]
+# Seeds 0-20 for train/val (D2: 6-10 added because seeds 0-5 drew only one speed above
+# 125 km/h, 154.4, while the held-out seeds 100/101 drew 153.5 and 156.7; 6-10 add 125.4,
+# 128.7, 134.5, 140.4, 144.4, 147.1 km/h). Speeds per seed come from an own random stream, so
+# adding seeds leaves the runs of the existing ones unchanged.
+# Seeds 11-20 added next (D2) for more training data: with 0-10 the log-band logistic regression
+# fits 78 % of the training windows but 43 % of validation (docs/results.md).
+seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 100, 101]
 sensor_noise: {std_ms2: 0.05}
 payload_variation: {max_kg: 4000.0}     # up to ~50 passengers
