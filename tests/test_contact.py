@@ -1,4 +1,4 @@
-"""Wheel-rail contact law: Kalker coefficients, saturation, creepages, flange, Nadal."""
+"""Wheel-rail contact law: Kalker coefficients, saturation, creepages, flange."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,6 @@ from damperml.contact import (
     ContactParameters,
     gravitational_stiffness,
     kalker_coefficients,
-    nadal_limit,
     shen_hedrick_elkins,
     wheelset_contact,
 )
@@ -83,12 +82,9 @@ def test_flange_dead_band():
     assert slope[-1] == pytest.approx(k, rel=1e-3)
 
 
-def test_gravitational_stiffness_and_nadal():
+def test_gravitational_stiffness():
     kgy, kgpsi = gravitational_stiffness(109e3, 0.2, 0.75)
     assert kgy == pytest.approx(109e3 * 0.2 / 0.75) and kgpsi == pytest.approx(-109e3 * 0.2 * 0.75)
-    t = np.tan(np.radians(70))
-    assert nadal_limit(70, 0.3) == pytest.approx((t - 0.3) / (1 + 0.3 * t))
-    assert 1.3 < nadal_limit() < 1.4  # 70 deg, mu 0.3
 
 
 def test_bad_contact_config():

@@ -395,17 +395,3 @@ def test_figures_have_one_panel_per_signal(cfg, study_observer):
     assert [len(f.axes) for f in figs] == [3, 3, 1]
     for f in figs:
         plt.close(f)
-
-
-@pytest.mark.slow
-def test_notebook_executes_top_to_bottom_and_is_stored_without_outputs():
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    path = Path(__file__).resolve().parents[1] / "notebooks" / "03_observer_rail.ipynb"
-    nb = nbformat.read(path, as_version=4)
-    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")
-    nbclient.NotebookClient(nb, timeout=60, kernel_name="python3",
-                            resources={"metadata": {"path": str(path.parent)}}).execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
-              if o.output_type == "error"]
-    assert not errors

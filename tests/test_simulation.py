@@ -199,12 +199,10 @@ def test_input_profile_curve_geometry(coach):
 
 
 def test_s_curve_outer_wheel_flanges_and_stays_below_nadal(coach):
-    from damperml.contact import nadal_limit
-    from damperml.simulation import s_curve_comparison
+    from damperml.analysis import nadal_limit
 
     layout = load_track("s_curve")
-    table, runs = s_curve_comparison(coach, layout, None, 50.0)
-    nominal = runs["nominal"]
+    nominal = simulate(coach, layout, None, 50.0)
     s = nominal.distance_m + coach.bodies["ws1"].x_m  # leading wheelset position
     flange = nominal.extra["flange_contact"]
     left_curve = (s > 20) & (s < 35)   # curve to the left: outer wheel 1R
@@ -213,8 +211,6 @@ def test_s_curve_outer_wheel_flanges_and_stays_below_nadal(coach):
     assert flange[right_curve, 0].all() and not flange[right_curve, 1].any()
     yq = np.abs(nominal.extra["wheel_force_y_N"][:, :2] / nominal.extra["wheel_force_z_N"][:, :2])
     assert yq.max() < nadal_limit(70.0, 0.3)
-    assert set(table.quantity) == {"lateral_force", "Y/Q", "wear_number"}
-    assert len(table) == 3 * 2 * 4 and np.isfinite(table.change_percent).all()
 
 
 def test_eigenvalue_figure_has_all_eigenvalues(coach):

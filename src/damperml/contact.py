@@ -246,22 +246,3 @@ def wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, speed_m_s, f1
             flange_r = max(push - c_flange * vy_r, 0.0)
     return (xi_xl, xi_xr, xi_y, ratio_l * fxl_lin, -ratio_r * fxl_lin, ratio_l * fy_lin,
             ratio_r * fy_lin, fxl_lin, fy_lin, flange_l, flange_r)
-
-
-def nadal_limit(flange_angle_deg: float = 70.0, friction_coefficient: float = 0.3) -> float:
-    """Nadal's Y/Q limit (eq. 14 of Melnik et al.).
-
-    Parameters
-    ----------
-    flange_angle_deg : float
-        Flange angle beta [deg] (about 70 for S1002).
-    friction_coefficient : float
-        mu [-].
-
-    Returns
-    -------
-    float
-        ``(tan beta - mu) / (1 + mu tan beta)``; about 1.34 for 70 deg and 0.3 (service limit often 0.8).
-    """
-    tb = np.tan(np.radians(flange_angle_deg))
-    return float((tb - friction_coefficient) / (1.0 + friction_coefficient * tb))

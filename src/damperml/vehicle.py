@@ -734,12 +734,10 @@ def eigenvalue_figure(nominal: CoachModel, faulty: CoachModel, speed_kmh: float 
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib
+    from matplotlib.figure import Figure  # not pyplot: leaves a notebook's backend alone
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    fig, (ax_re, ax_im) = plt.subplots(1, 2, figsize=(11, 4))
+    fig = Figure(figsize=(11, 4))
+    ax_re, ax_im = fig.subplots(1, 2)
     for model, label, marker in ((nominal, labels[0], "o"), (faulty, labels[1], "x")):
         ev = model.linearised(speed_kmh).eigenvalues()
         ev = ev[np.argsort(ev.real)]
