@@ -3,7 +3,7 @@
 defaults:
   - study
   - _self_
-version: extended-v1
+version: extended-v2            # v1: seeds 0-10 only (D2 added 11-20 to the campaign)
 campaign: extended
 windows:
   length_m: 500.0

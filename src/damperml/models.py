@@ -680,7 +680,13 @@ class SklearnClassifier:
         import sklearn
         from mlflow.models import infer_signature
 
+        import skops.io
+
         example = np.asarray(input_example, dtype=np.float32).reshape(len(input_example), -1)
+        # mlflow 3 saves sklearn models with skops, which refuses types outside its default
+        # trust list (e.g. sklearn.tree._tree.Tree of every random forest) unless named. The
+        # pipeline was built and fitted here, so the types it holds are the ones we trust.
+        trusted = skops.io.get_untrusted_types(data=skops.io.dumps(self.pipeline_))
         return mlflow.sklearn.log_model(
             self.pipeline_,
             name=name,
@@ -688,6 +694,7 @@ class SklearnClassifier:
             input_example=example,
             registered_model_name=registered_model_name,
             pip_requirements=[f"scikit-learn=={sklearn.__version__}"],
+            skops_trusted_types=trusted or None,
         )
 
 
