@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from damperml.channels import CHANNELS, WHEELS
+from damperml.data import atomic_savefig, atomic_write
 from damperml.features import FeatureConfig, binned_psd, welch_psd
 from damperml.simulation import RunResult, simulate_batch
 from damperml.track import TrackLayout
@@ -832,30 +833,8 @@ def _merged(defaults: Mapping, override: Mapping | None) -> dict:
     return out
 
 
-def _atomic_write(path: Any, write: Any) -> None:
-    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it."""
-    import os
-    import tempfile
-    from pathlib import Path
-
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _atomic_savefig(fig: Any, path: Any) -> None:
-    _atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120))
-
-
 def _atomic_csv(df: pd.DataFrame, path: Any) -> None:
-    _atomic_write(path, df.to_csv)
+    atomic_write(path, df.to_csv)
 
 
 def save_study_figures(out_dir: Any, model: Any = None, cfg: Mapping | None = None,
@@ -901,15 +880,15 @@ def save_study_figures(out_dir: Any, model: Any = None, cfg: Mapping | None = No
         model, load_track(sc["track"]), irr, float(sc["speed_kmh"]), fault,
         fs_hz=float(c["fs_hz"]), lead_in_m=float(sc["lead_in_m"]),
         flange_angle_deg=float(sc["flange_angle_deg"]), mu=sc["mu"], return_signals=True)
-    _atomic_savefig(plot_s_curve_changes(table), out / "fig05-07_s_curve_changes.png")
-    _atomic_savefig(plot_s_curve_signals(signals, table.attrs["nadal_limit"]),
-                    out / "s_curve_signals.png")
+    atomic_savefig(plot_s_curve_changes(table), out / "fig05-07_s_curve_changes.png", dpi=120)
+    atomic_savefig(plot_s_curve_signals(signals, table.attrs["nadal_limit"]),
+                   out / "s_curve_signals.png", dpi=120)
     _atomic_csv(table, out / "s_curve_safety.csv")
 
     v_modes = float(c["modes"]["speed_kmh"])
     fig8 = eigenvalue_figure(model.with_damper_fractions(None),
                              model.with_damper_fractions(fault), v_modes)
-    _atomic_savefig(fig8, out / "fig08_eigenvalues.png")
+    atomic_savefig(fig8, out / "fig08_eigenvalues.png", dpi=120)
     modes = modes_comparison(model, v_modes, fault)
     _atomic_csv(modes.drop(columns=["eigenvalue", "eigenvalue_faulty"]), out / "modes.csv")
 
@@ -918,7 +897,7 @@ def save_study_figures(out_dir: Any, model: Any = None, cfg: Mapping | None = No
                          sections=list(pc["sections"]), channels=list(pc["channels"]),
                          fs_hz=float(c["fs_hz"]), max_length_m=pc["max_length_m"],
                          features=features)
-    _atomic_savefig(plot_psd_comparison(psd), out / "fig09-14_psd.png")
+    atomic_savefig(plot_psd_comparison(psd), out / "fig09-14_psd.png", dpi=120)
     summary = psd_change_summary(psd)
     _atomic_csv(summary, out / "psd_summary.csv")
 

@@ -255,6 +255,50 @@ def _validate_run(arrays: Mapping[str, np.ndarray], meta: Mapping, where: str) -
     _check_sections(meta["sections"], where)
 
 
+def atomic_write(path: str | os.PathLike, write: Callable[[str], Any]) -> Path:
+    """Write a file atomically: ``write(tmp)`` on a temporary file beside ``path``, then rename.
+
+    A reader (or an interrupted writer) never sees a partial file: the rename is atomic on
+    POSIX. The temporary name starts with a dot and ends in ``.tmp``, so globs such as
+    ``*.npz`` never pick it up.
+
+    Parameters
+    ----------
+    path : path-like
+        Destination; its directory is created if missing.
+    write : callable
+        Called with the temporary path (str); writes the whole file there.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    """:func:`atomic_write` of a text file (UTF-8)."""
+    return atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+
+
+def atomic_savefig(fig: Any, path: str | os.PathLike, **kwargs: Any) -> Path:
+    """:func:`atomic_write` of a matplotlib figure; the format follows ``path``'s suffix."""
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, **kwargs))
+
+
 def write_run(path: str | os.PathLike, arrays: Mapping[str, np.ndarray], meta: Mapping) -> Path:
     """Write one simulated run to ``path`` (``.npz``), atomically and reproducibly.
 
@@ -304,19 +348,14 @@ def write_run(path: str | os.PathLike, arrays: Mapping[str, np.ndarray], meta: M
     _validate_run(out, meta, f"write_run({path.name})")
     out["meta_json"] = np.asarray(_canonical_json(meta))
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_STORED) as zf:
+    def write(tmp: str) -> None:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED) as zf:
             for name in sorted(out):
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
                 with zf.open(info, "w", force_zip64=True) as member:
                     np.lib.format.write_array(member, out[name], allow_pickle=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+
+    return atomic_write(path, write)
 
 
 def read_run(path: str | os.PathLike) -> RunRecord:

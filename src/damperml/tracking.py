@@ -31,6 +31,8 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
+from damperml.data import atomic_savefig, atomic_write_text
+
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
 import numpy as np
@@ -341,7 +343,7 @@ class MLflowSweepCallback(Callback):
         os.environ[ENV_PARENT_RUN] = self.run_id
         sweep_dir = Path(str(config.hydra.sweep.dir))
         sweep_dir.mkdir(parents=True, exist_ok=True)
-        _atomic_write_text(sweep_dir / PARENT_RUN_FILE, self.run_id)
+        atomic_write_text(sweep_dir / PARENT_RUN_FILE, self.run_id)
         atexit.register(self._finish, aborted=True)
         log.info(
             "MLflow parent run %s in experiment %s (%s)", self.run_id, tcfg.experiment_name, uri
@@ -409,12 +411,6 @@ def _markdown_table(frame: pd.DataFrame) -> str:
     ]
     return "\n".join(lines) + "\n"
 
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
 
 
 # --------------------------------------------------------------------------- runs
@@ -612,18 +608,11 @@ def write_report_files(report, out_dir: Path, stem: str = "scoring") -> list[Pat
         (f"{stem}_metrics.json", json.dumps({k: float(v) for k, v in report.metrics.items()},
                                             indent=2, sort_keys=True) + "\n"),
     ):
-        _atomic_write_text(out_dir / name, text)
+        atomic_write_text(out_dir / name, text)
         files.append(out_dir / name)
     files.append(plot_confusion(report.confusion, out_dir / f"{stem}_confusion.png"))
     return files
 
-
-def _save_figure(fig, path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    os.replace(tmp, path)
-    return path
 
 
 def plot_confusion(cm: np.ndarray, path: Path) -> Path:
@@ -654,7 +643,7 @@ def plot_confusion(cm: np.ndarray, path: Path) -> Path:
     ax.set_xlabel("predicted category (right of diagonal: Overest.)")
     ax.set_ylabel("true category")
     ax.set_title("Confusion matrix")
-    path = _save_figure(fig, Path(path))
+    path = atomic_savefig(fig, Path(path), dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -678,7 +667,7 @@ def plot_learning_curves(history: Sequence[Mapping], path: Path) -> Path:
         ax.set_ylabel(col)
         ax.legend()
         ax.grid(alpha=0.3)
-    path = _save_figure(fig, Path(path))
+    path = atomic_savefig(fig, Path(path), dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 

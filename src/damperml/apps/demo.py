@@ -48,9 +48,9 @@ def _step(title: str):
 
 
 def _save(fig, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=120, bbox_inches="tight")
-    os.replace(tmp, path)
+    from damperml.data import atomic_savefig
+
+    atomic_savefig(fig, path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     print(f"wrote {path}")
 

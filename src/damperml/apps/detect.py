@@ -31,24 +31,12 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from damperml import coach_observer, scoring
+from damperml.data import atomic_write_text
 
 log = logging.getLogger(__name__)
 
 CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
 
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    import tempfile
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def run_files(cfg: DictConfig) -> list[Path]:
@@ -115,7 +103,7 @@ def detect(cfg: DictConfig) -> dict[str, Any]:
     from damperml import tracking
 
     written = tracking.write_report_files(report, out_dir, stem="coach_observer")
-    _atomic_write_text(out_dir / "coach_observer_assessments.csv", table.to_csv(index=False))
+    atomic_write_text(out_dir / "coach_observer_assessments.csv", table.to_csv(index=False))
     written.append(out_dir / "coach_observer_assessments.csv")
     run_id = None
     if ocfg.get("mlflow", {}).get("log", True):
