@@ -375,3 +375,21 @@ def test_synthetic_dataset_fixture_is_complete_deterministic_and_learnable():
     centroids = np.stack([Xtr[ytr == c].mean(0) for c in range(5)])
     pred = np.argmin(((Xte[:, None, :] - centroids[None]) ** 2).sum(-1), axis=1)
     assert (pred == yte).mean() >= 0.8
+
+
+def test_atomic_write_leaves_old_file_and_no_temp_on_failure(tmp_path):
+    from damperml.data import atomic_write, atomic_write_text
+
+    target = tmp_path / "sub" / "report.md"
+    atomic_write_text(target, "old")
+    assert target.read_text() == "old"
+
+    def broken(tmp):
+        with open(tmp, "w") as fh:
+            fh.write("half")
+        raise KeyboardInterrupt  # an interrupted writer
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(target, broken)
+    assert target.read_text() == "old"
+    assert sorted(p.name for p in target.parent.iterdir()) == ["report.md"]
