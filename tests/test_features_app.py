@@ -18,7 +18,7 @@ from damperml.apps.features import CONF_DIR, run
 from damperml.data import load_dataset, make_synthetic_run, split_dataset, write_run
 from damperml.features import FeatureConfig
 
-REPO = CONF_DIR.parent
+REPO = Path(CONF_DIR).parent
 
 
 def _cfg(root: Path, *overrides: str):

@@ -33,9 +33,10 @@ import matplotlib.pyplot as plt
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
+from damperml.apps import CONF_DIR
+
 log = logging.getLogger("damperml.demo")
 
-CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
 STUDY_MODELS = ("mlp1", "mlp2", "mlp3")
 
 

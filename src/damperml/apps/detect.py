@@ -31,11 +31,11 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from damperml import coach_observer, scoring
+from damperml.apps import CONF_DIR
 from damperml.data import atomic_write_text
 
 log = logging.getLogger(__name__)
 
-CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
 
 
 

@@ -27,10 +27,10 @@ import hydra
 from omegaconf import DictConfig
 
 from damperml import data, models, scoring, tracking
+from damperml.apps import CONF_DIR
 
 log = logging.getLogger(__name__)
 
-CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
 SUBSETS = ("all", "train", "val", "test")
 
 

@@ -22,10 +22,8 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
+from damperml.apps import CONF_DIR
 from damperml.data import build_dataset, load_dataset
-
-CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
-"""The project's Hydra config root."""
 
 log = logging.getLogger(__name__)
 
@@ -72,7 +70,7 @@ def run(cfg: DictConfig) -> Path:
     return out
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+@hydra.main(config_path=CONF_DIR, config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point of ``damperml-features``."""
     run(cfg)

@@ -27,12 +27,12 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 import damperml
+from damperml.apps import CONF_DIR
 from damperml.data import read_run, run_input_hash, write_run
 from damperml.scenarios import Scenario, scenarios_from_config
 
 log = logging.getLogger(__name__)
 
-CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
 
 
 @dataclass

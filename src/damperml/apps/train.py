@@ -33,11 +33,10 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from damperml import data, models, scoring, tracking
+from damperml.apps import CONF_DIR
 
 log = logging.getLogger(__name__)
 
-CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
-"""Absolute path of the repository's config root."""
 
 
 def build_model(cfg: DictConfig) -> models.Classifier:
