@@ -162,12 +162,12 @@ def test_train_and_evaluate_stages_compose_the_apps_config(stages, model, monkey
 @pytest.mark.parametrize(
     ("override", "expected"),
     [
-        ("experiment=extended", {"features.version": "extended-v1", "model.name": "mlp1_std",
+        ("experiment=extended", {"features.version": "extended-v2", "model.name": "mlp1_std",
                                  "split.test.seeds": [100, 101],
                                  "tracking.experiment_name": "damperml-extended"}),
         ("experiment=paper", {"features.version": "study-v1",
                               "tracking.experiment_name": "damperml-paper"}),
-        ("features=extended", {"features.version": "extended-v1", "split.test.seeds": None}),
+        ("features=extended", {"features.version": "extended-v2", "split.test.seeds": None}),
         ("trainer.epochs=7", {"trainer.epochs": 7}),
     ],
 )
@@ -199,9 +199,9 @@ def test_experiment_override_renames_the_stage_inputs_and_outputs(tmp_path, monk
         got = {s.addressing.split(":")[-1]: s for s in repo.index.stages}
     outs = {n: sorted(str(o.def_path) for o in s.outs) for n, s in got.items()}
     assert outs["simulate"] == ["data/raw/extended"]
-    assert outs["features"] == ["data/features/extended-v1"]
+    assert outs["features"] == ["data/features/extended-v2"]
     for m in ("mlp1", "mlp2", "mlp3"):
-        assert "data/features/extended-v1" in [str(d.def_path) for d in got[f"train@{m}"].deps]
+        assert "data/features/extended-v2" in [str(d.def_path) for d in got[f"train@{m}"].deps]
 
 
 def test_fresh_clone_resolves_the_dag_and_dry_runs_every_stage(dvc_copy):

@@ -46,7 +46,7 @@ def test_study_and_extended_configs_compose(tmp_path):
         "train": {"sections": [1, 2, 3, 4]}, "val": {"sections": [6]}, "test": {"sections": [5]}}
     ext = _cfg(tmp_path, "features=extended", "split=extended")
     fe = FeatureConfig.from_mapping(OmegaConf.to_container(ext.features))
-    assert (ext.features.version, ext.features.campaign) == ("extended-v1", "extended")
+    assert (ext.features.version, ext.features.campaign) == ("extended-v2", "extended")
     assert fe.windows.length_m == 500.0 and fe.welch == fc.welch
     assert set(ext.split.test.seeds).isdisjoint(ext.split.train.seeds)
 
@@ -74,7 +74,7 @@ def test_app_builds_skips_and_refuses(tmp_path):
 def test_extended_windows_from_app(tmp_path):
     _raw_runs(tmp_path, "extended", seeds=(0, 100))
     out = run(_cfg(tmp_path, "features=extended", "features.windows.length_m=100"))
-    ds = load_dataset(out.parent, "extended-v1")
+    ds = load_dataset(out.parent, "extended-v2")
     per_run = ds.table[ds.table["run_id"] == "Sc1-v100-s0"]
     # sections of 300, 120, 140, 140, 150, 150 m in 100 m windows with 50 m hop
     assert per_run.groupby("section").size().tolist() == [5, 1, 1, 1, 2, 2]
