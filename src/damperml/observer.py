@@ -1458,6 +1458,14 @@ def run_from_config(cfg: Mapping, gain_kind: str | None = None, shape: str | Non
 # --------------------------------------------------------------------------------------------
 
 
+def _stacked_panels(n: int):
+    """A figure of ``n`` panels stacked over a shared time axis (the layout of Figs. 2, 8-13)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(n, 1, figsize=(7, 2.2 * n), sharex=True, squeeze=False)
+    return fig, list(axes[:, 0])
+
+
 def plot_free_responses(motions: Mapping[str, SecondOrderMotion], t: np.ndarray,
                         q0: Mapping[str, float]):
     """Free responses of the motions, one panel each (Fig. 2).
@@ -1475,17 +1483,14 @@ def plot_free_responses(motions: Mapping[str, SecondOrderMotion], t: np.ndarray,
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(motions), 1, figsize=(7, 2.2 * len(motions)), sharex=True,
-                             squeeze=False)
-    for ax, (name, motion) in zip(axes[:, 0], motions.items()):
+    fig, axes = _stacked_panels(len(motions))
+    for ax, (name, motion) in zip(axes, motions.items()):
         ax.plot(t, free_response(motion, t, q0[name]))
         ax.set_ylabel({"vertical": "q_z", "lateral": "q_y", "torsion": "q_t"}.get(name, name))
         ax.set_title(f"{name}: K = {motion.stiffness:.4f}, C = {motion.damping:.4f}, "
                      f"eps = {damping_ratio(motion):.4f} ({regime(motion)})", fontsize=9)
         ax.grid(True, alpha=0.3)
-    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     return fig
 
@@ -1498,18 +1503,15 @@ def plot_outputs(run: ObserverRun, outputs: Sequence[int] | None = None,
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
-
     outputs = list(range(run.y.shape[1])) if outputs is None else list(outputs)
-    fig, axes = plt.subplots(len(outputs), 1, figsize=(7, 2.2 * len(outputs)), sharex=True,
-                             squeeze=False)
-    for ax, i in zip(axes[:, 0], outputs):
+    fig, axes = _stacked_panels(len(outputs))
+    for ax, i in zip(axes, outputs):
         label = names[i] if names is not None else f"Y{i + 1}"
         ax.plot(run.t, run.y[:, i], label=f"{label}r (measured)")
         ax.plot(run.t, run.y_hat[:, i], "--", label=f"{label}es (estimated)")
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(True, alpha=0.3)
-    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     return fig
 
@@ -1523,12 +1525,9 @@ def plot_residuals(run: ObserverRun, thresholds: Sequence[float] | None = None,
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
-
     outputs = list(range(run.residual.shape[1])) if outputs is None else list(outputs)
-    fig, axes = plt.subplots(len(outputs), 1, figsize=(7, 2.2 * len(outputs)), sharex=True,
-                             squeeze=False)
-    for ax, i in zip(axes[:, 0], outputs):
+    fig, axes = _stacked_panels(len(outputs))
+    for ax, i in zip(axes, outputs):
         ax.plot(run.t, run.residual[:, i], label=f"r{i + 1}")
         ax.plot(run.t, run.fault[:, i], ":", label=f"f{i + 1}")
         if thresholds is not None:
@@ -1536,6 +1535,6 @@ def plot_residuals(run: ObserverRun, thresholds: Sequence[float] | None = None,
                 ax.axhline(sign * thresholds[i], color="r", lw=0.8, ls="--")
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(True, alpha=0.3)
-    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     return fig
