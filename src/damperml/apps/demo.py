@@ -12,7 +12,8 @@
 
 Figures and tables go to ``${paths.figures_dir}``; runs, features and the MLflow store as in
 the stage apps. Arguments are Hydra overrides of the root config, e.g.
-``damperml-demo trainer.epochs=50``. Every stage skips work whose outputs exist unchanged.
+``damperml-demo trainer.epochs=50``. Simulation and features skip runs and datasets that
+exist with the same inputs; the networks are retrained.
 """
 
 from __future__ import annotations
