@@ -393,3 +393,17 @@ def test_atomic_write_leaves_old_file_and_no_temp_on_failure(tmp_path):
         atomic_write(target, broken)
     assert target.read_text() == "old"
     assert sorted(p.name for p in target.parent.iterdir()) == ["report.md"]
+
+
+def test_read_run_meta_equals_read_run_meta_and_rejects_truncated(tmp_path):
+    from damperml.data import RunFileError, make_synthetic_run, read_run, read_run_meta
+
+    arrays, meta = make_synthetic_run()
+    path = write_run(tmp_path / "r.npz", arrays, meta)
+    assert read_run_meta(path) == read_run(path).meta
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(RunFileError, match="truncated"):
+        read_run_meta(cut)
+    with pytest.raises(FileNotFoundError):
+        read_run_meta(tmp_path / "missing.npz")

@@ -413,6 +413,38 @@ def read_run(path: str | os.PathLike) -> RunRecord:
     )
 
 
+def read_run_meta(path: str | os.PathLike) -> dict:
+    """Read only the metadata of a run file (no arrays loaded, nothing hashed).
+
+    What a resume check needs (``meta["input_hash"]``): a campaign of hundreds of runs is
+    checked without reading gigabytes of signals.
+
+    Raises
+    ------
+    FileNotFoundError, RunFileError
+        As :func:`read_run` for a missing, truncated or meta-less file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"run file {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            text = str(npz["meta_json"]) if "meta_json" in npz.files else None
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as err:
+        raise RunFileError(
+            f"run file {str(path)!r} is truncated or not a valid .npz ({type(err).__name__}: {err})"
+        ) from None
+    if text is None:
+        raise RunFileError(f"run file {str(path)!r} has no meta_json")
+    try:
+        meta = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise RunFileError(f"run file {str(path)!r}: meta_json is not valid JSON ({err})") from None
+    if not isinstance(meta, dict):
+        raise RunFileError(f"run file {str(path)!r}: meta_json is not a JSON object")
+    return meta
+
+
 # --------------------------------------------------------------------------------------------
 # Feature datasets
 # --------------------------------------------------------------------------------------------

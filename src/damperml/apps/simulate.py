@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 import damperml
 from damperml.apps import CONF_DIR
-from damperml.data import read_run, run_input_hash, write_run
+from damperml.data import read_run_meta, run_input_hash, write_run
 from damperml.scenarios import Scenario, scenarios_from_config
 
 log = logging.getLogger(__name__)
@@ -152,7 +152,7 @@ def _is_done(spec: RunSpec, overwrite: bool) -> bool:
     if not spec.path.exists():
         return False
     try:
-        old_hash = read_run(spec.path).meta.get("input_hash")
+        old_hash = read_run_meta(spec.path).get("input_hash")
     except Exception as exc:  # unreadable file: recompute and replace it
         log.warning("run %s: existing file unreadable (%s); recomputing", spec.run_id, exc)
         return False
