@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 
 import numpy as np
@@ -345,7 +347,7 @@ def test_held_out_seeds_share_sections_but_never_a_sample_or_track(dataset_dir):
         split_dataset(ds, {"train": {"seeds": [0, 7]}, "val": {"seeds": [7], "sections": [6]}})
     # other speeds do not make other track: the same section of the same seed is refused
     with pytest.raises(ValueError, match=r"track section 6 .*seed 0.* in both 'train' and "
-                                         r"'test'.*disjoint seeds or campaigns"):
+                                         r"'test'.*disjoint seeds"):
         split_dataset(ds, {"train": {"speed_kmh_range": [90, 110]},
                            "test": {"speed_kmh_range": [150, 170], "sections": [6]}})
     # campaigns filter: the runs of this dataset belong to campaign "synthetic"
@@ -357,6 +359,28 @@ def test_held_out_seeds_share_sections_but_never_a_sample_or_track(dataset_dir):
     no_campaign = make_synthetic_dataset(n_per_class=1)
     with pytest.raises(ValueError, match="no 'campaign' column"):
         split_dataset(no_campaign, {"train": {"campaigns": ["synthetic"]}})
+
+
+def test_a_seed_is_the_same_track_in_every_campaign(dataset_dir):
+    """A held-out campaign that reuses a training seed on the same track and spectrum would
+    test on trained rail geometry: refused across campaigns, allowed for other seeds."""
+    ds = load_dataset(dataset_dir, "v1")
+    table = ds.table.copy()
+    table["irregularity"] = "german_high"
+    table["campaign"] = np.where(table["speed_kmh"] > 130, "held-out", "training")
+    two = dataclasses.replace(ds, table=table)
+    with pytest.raises(ValueError, match=r"track section \d .*seed 0.* in both 'train' and "
+                                         r"'test'.*same rail geometry in every campaign"):
+        split_dataset(two, {"train": {"campaigns": ["training"]},
+                            "test": {"campaigns": ["held-out"], "seeds": [0]}})
+    parts = split_dataset(two, {"train": {"campaigns": ["training"], "seeds": [0]},
+                                "test": {"campaigns": ["held-out"], "seeds": [7]}})
+    assert set(parts["test"].table["seed"]) == {7}
+    # another spectrum is another rail geometry, even for the same seed
+    other = table.copy()
+    other.loc[other["campaign"] == "held-out", "irregularity"] = "german_low"
+    split_dataset(dataclasses.replace(ds, table=other),
+                  {"train": {"campaigns": ["training"]}, "test": {"campaigns": ["held-out"]}})
 
 
 def test_split_filters_seeds_and_speeds(dataset_dir):

@@ -596,9 +596,17 @@ def _subset_mask(t: pd.DataFrame, name: str, spec: Mapping, version: str) -> np.
     return mask
 
 
+# What makes one stretch of track: the irregularity seed on one track and spectrum is the same
+# rail geometry in every campaign (a held-out campaign that reused a training seed would test
+# on trained track), so the campaign is part of the key only for runs that do not record these.
+_REALISATION_KEY = ("track", "irregularity", "seed", "section")
+_CAMPAIGN_KEY = ("campaign", "seed", "section")
+
+
 def _stretches(t: pd.DataFrame, mask: np.ndarray) -> pd.DataFrame:
-    """The distinct track stretches (campaign, seed, section) of the selected rows."""
-    cols = [c for c in ("campaign", "seed", "section") if c in t]
+    """The distinct track stretches of the selected rows (see ``_REALISATION_KEY``)."""
+    key = _REALISATION_KEY if all(c in t for c in _REALISATION_KEY) else _CAMPAIGN_KEY
+    cols = [c for c in key if c in t]
     return t.loc[mask, cols].drop_duplicates()
 
 
@@ -623,8 +631,9 @@ def _check_disjoint(t: pd.DataFrame, masks: Mapping[str, np.ndarray]) -> None:
                 raise ValueError(
                     f"split_cfg: track section {first['section']} of the same irregularity "
                     f"realisation ({where}) is in both {a!r} and {b!r} ({len(shared)} such "
-                    "stretch(es)); subsets may share a section only with disjoint seeds or "
-                    "campaigns"
+                    "stretch(es)); subsets may share a section only with disjoint seeds (a "
+                    "seed is the same rail geometry in every campaign of that track and "
+                    "spectrum)"
                 )
 
 
@@ -653,9 +662,10 @@ def split_dataset(ds: FeatureDataset, split_cfg: Mapping) -> dict[str, FeatureDa
     ValueError
         No subset; unknown keys; an empty filter list; a filter on a column the dataset
         lacks (``campaigns`` needs ``campaign``); an empty subset; a sample in two subsets;
-        or one track section of one irregularity realisation (same campaign, seed and
-        section, at any speed) in two subsets. Subsets may share sections when their seeds
-        or campaigns differ.
+        or one track section of one irregularity realisation in two subsets: the same
+        track, spectrum, seed and section at any speed, in any campaign (for rows without
+        ``track``/``irregularity``: the same campaign, seed and section). Subsets may share
+        sections when their seeds differ.
     """
     specs = {str(k): dict(v) for k, v in split_cfg.items()
              if isinstance(v, Mapping) or hasattr(v, "keys")}
