@@ -217,7 +217,7 @@ def _registry_cfg(tmp_path, registered=None):
 
 
 def _training_run(tmp_path, val: dict, test: dict | None = None, registered=None,
-                  features=FEATURES) -> str:
+                  features=FEATURES, params: dict | None = None) -> str:
     """A finished training run with a logged 1-NN model and the given final metrics."""
     from sklearn.neighbors import KNeighborsClassifier
 
@@ -231,6 +231,10 @@ def _training_run(tmp_path, val: dict, test: dict | None = None, registered=None
                             tags={"damperml.kind": "training"}) as run:
         run.log_metrics({f"val_final_{k}": v for k, v in val.items()})
         run.log_metrics({f"test_{k}": v for k, v in (test or {}).items()})
+        if params:
+            import mlflow
+
+            mlflow.log_params(params)
         info = clf.log_model("model", registered, input_example=ds.X[:2])
         run.log_model_features(features, info, ds)
     return run.run_id
@@ -262,6 +266,31 @@ def test_model_carries_its_features_config_by_every_uri(store, tmp_path):
         tracking.resolve_model("models:/damperml-toy/7", store)
     with pytest.raises(ValueError, match="no run '0+'"):
         tracking.resolve_model(f"runs:/{'0' * 32}/model", store)
+
+
+def test_validation_figures_of_different_validation_sets_never_compete(store, tmp_path, capsys):
+    """A run validated on 3 easy seeds must not beat one validated on 6 others: ranking runs of
+    two datasets (or two validation subsets) is refused, naming both; --dataset chooses."""
+    old = {"features.version": "diag-v1", "dataset.content_hash": "a" * 64,
+           "split.val.seeds": "[9, 10, 11]"}
+    new = {"features.version": "diag-v2", "dataset.content_hash": "b" * 64,
+           "split.val.seeds": "[54, 55, 56, 57, 58, 59]"}
+    easy = _training_run(tmp_path, {"passage_accuracy": 1.0}, params=old)
+    fair = _training_run(tmp_path, {"passage_accuracy": 0.9}, params=new)
+    with pytest.raises(ValueError, match=r"validated on 2 different sets \(diag-v1 \(aaaaaaaaaaaa\), "
+                                         r"validation seeds \[9, 10, 11\]: 1 run\(s\); diag-v2 "
+                                         r".*--dataset"):
+        tracking.rank_training_runs(["unit"], uri=store)
+    assert [r.info.run_id for r in tracking.rank_training_runs(["unit"], uri=store,
+                                                              dataset="diag-v2")] == [fair]
+    # the same dataset with another validation subset is another set too
+    _training_run(tmp_path, {"passage_accuracy": 0.5}, params={**new, "split.val.seeds": "[1]"})
+    with pytest.raises(ValueError, match="validation seeds \\[1\\]: 1 run"):
+        tracking.rank_training_runs(["unit"], uri=store, dataset="diag-v2")
+    # the command line says why and exits 2 instead of a traceback
+    assert tracking.main(["--tracking-uri", store, "register-best", "--experiment", "unit"]) == 2
+    assert "do not compare" in capsys.readouterr().err
+    assert easy
 
 
 def test_register_champion_by_validation_only_then_promote(store, tmp_path, capsys):

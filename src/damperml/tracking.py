@@ -46,6 +46,7 @@ import logging
 import os
 import re
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -1450,10 +1451,26 @@ def _order_key(order_by: Sequence[str]):
     return key
 
 
+def _validation_set(run) -> tuple[str, str]:
+    """What a training run's validation figures were measured on: its dataset (version and
+    content hash) and its split's validation subset, as logged by ``damperml-train``."""
+    params = run.data.params
+    version = params.get("features.version") or run.data.tags.get("dataset.version") or "?"
+    content = params.get("dataset.content_hash")
+    data = version if content is None else f"{version} ({content[:12]})"
+    val = ", ".join(f"{k[len('split.val.'):]} {v}" for k, v in sorted(params.items())
+                    if k.startswith("split.val."))
+    return data, val
+
+
 def rank_training_runs(experiment_names: Sequence[str], *, uri: str | None = None,
                        order_by: Sequence[str] = VALIDATION_ORDER,
-                       parent_run_id: str | None = None) -> list:
+                       parent_run_id: str | None = None, dataset: str | None = None) -> list:
     """Finished training runs that logged a model, best first by validation metrics.
+
+    Validation figures compare only on one validation set: the candidates must share the
+    dataset (content hash) and the split's validation subset; runs on several are an error
+    that lists them (choose one with ``dataset`` or ``parent_run_id``).
 
     Parameters
     ----------
@@ -1467,6 +1484,8 @@ def rank_training_runs(experiment_names: Sequence[str], *, uri: str | None = Non
         then the earlier run first.
     parent_run_id : str, optional
         Only the jobs of this multirun parent.
+    dataset : str, optional
+        Only the runs trained on this dataset version (param ``features.version``).
 
     Returns
     -------
@@ -1475,7 +1494,7 @@ def rank_training_runs(experiment_names: Sequence[str], *, uri: str | None = Non
     Raises
     ------
     ValueError
-        An unknown experiment name.
+        An unknown experiment name, or candidates validated on different data.
     """
     from mlflow.tracking import MlflowClient
 
@@ -1491,12 +1510,26 @@ def rank_training_runs(experiment_names: Sequence[str], *, uri: str | None = Non
         query += f" and tags.`mlflow.parentRunId` = '{parent_run_id}'"
     runs = with_retry(lambda: client.search_runs(ids, filter_string=query, max_results=50000))
     runs = [r for r in runs if MODEL_URI_TAG in r.data.tags]
+    if dataset is not None:
+        runs = [r for r in runs if r.data.params.get("features.version") == str(dataset)]
+    groups: dict[tuple[str, str], int] = {}
+    for r in runs:
+        key = _validation_set(r)
+        groups[key] = groups.get(key, 0) + 1
+    if len(groups) > 1:
+        listed = "; ".join(f"{data}, validation {val or '(not logged)'}: {n} run(s)"
+                           for (data, val), n in sorted(groups.items()))
+        raise ValueError(
+            f"the training runs of {list(experiment_names)} were validated on {len(groups)} "
+            f"different sets ({listed}); their validation figures do not compare: choose "
+            "one dataset (register-best --dataset <features.version>) or one multirun "
+            "(--parent <run id>)")
     return sorted(runs, key=_order_key(order_by))
 
 
 def register_champion(experiment_names: Sequence[str], *, name: str = DIAGNOSIS_MODEL_NAME,
                       uri: str | None = None, order_by: Sequence[str] = VALIDATION_ORDER,
-                      parent_run_id: str | None = None,
+                      parent_run_id: str | None = None, dataset: str | None = None,
                       aliases: Sequence[str] = (CHAMPION, CHALLENGER)) -> dict:
     """Register the best training runs by validation under ``name``: champion, challenger.
 
@@ -1515,6 +1548,8 @@ def register_champion(experiment_names: Sequence[str], *, name: str = DIAGNOSIS_
         See :func:`rank_training_runs`.
     parent_run_id : str, optional
         Only the jobs of this multirun.
+    dataset : str, optional
+        Only the runs trained on this dataset version.
     aliases : sequence of str
         Aliases in rank order (default ``("champion", "challenger")``).
 
@@ -1529,7 +1564,7 @@ def register_champion(experiment_names: Sequence[str], *, name: str = DIAGNOSIS_
         No finished training run with a logged model.
     """
     runs = rank_training_runs(experiment_names, uri=uri, order_by=order_by,
-                              parent_run_id=parent_run_id)
+                              parent_run_id=parent_run_id, dataset=dataset)
     if not runs:
         raise ValueError(f"no finished training run with a logged model in experiments "
                          f"{list(experiment_names)}" + (f" under parent {parent_run_id}"
@@ -1582,8 +1617,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``sqlite:///<cwd>/mlflow.db``, the project's store when run from its root):
 
     * ``register-best --experiment E [--experiment F] [--name N] [--parent RUN_ID]
-      [--alias A ...]``: the best training runs by validation become ``champion`` and
-      ``challenger``, or the given aliases in rank order (``--alias challenger``: the best
+      [--dataset VERSION] [--alias A ...]``: the best training runs by validation become
+      ``champion`` and ``challenger``, or the given aliases in rank order (``--alias challenger``: the best
       run of a retraining becomes the challenger, the champion stays) (:func:`register_champion`);
     * ``register RUN_ID_OR_URI [--name N] [--alias A ...]`` (:func:`register_model_version`);
     * ``promote [--name N] [--from challenger] [--to champion]`` (:func:`promote`).
@@ -1596,6 +1631,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     best.add_argument("--experiment", action="append", required=True)
     best.add_argument("--name", default=DIAGNOSIS_MODEL_NAME)
     best.add_argument("--parent", default=None, help="only the jobs of this multirun parent")
+    best.add_argument("--dataset", default=None,
+                      help="only the runs trained on this dataset version (features.version)")
     best.add_argument("--alias", action="append", default=None,
                       help="aliases in rank order (default: champion, challenger); "
                            "--alias challenger registers only the best run, as challenger")
@@ -1612,9 +1649,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     uri = args.tracking_uri or tracking_uri(OmegaConf.create(
         {"tracking": {"uri": f"sqlite:///{os.path.abspath('mlflow.db')}"}}))
     check_tracking_uri(uri)
+    try:
+        return _command(args, uri)
+    except ValueError as exc:  # a bad name or a refused choice: the reason, not a traceback
+        print(f"python -m damperml.tracking {args.command}: {exc}", file=sys.stderr)
+        return 2
+
+
+def _command(args: argparse.Namespace, uri: str) -> int:
+    """Run one parsed subcommand of :func:`main`."""
     if args.command == "register-best":
         out = register_champion(args.experiment, name=args.name, uri=uri,
-                                parent_run_id=args.parent,
+                                parent_run_id=args.parent, dataset=args.dataset,
                                 aliases=args.alias or (CHAMPION, CHALLENGER))
         for alias, mv in out.items():
             print(f"models:/{args.name}@{alias} -> version {mv.version} (run {mv.run_id})")
