@@ -264,6 +264,7 @@ simulate:
   payload_variation: null
   n_jobs: 2
   overwrite: false
+  contact_outputs: true
   irregularity:
     harmonics_per_decade: null
     wavelength_min_m: null

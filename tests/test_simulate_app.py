@@ -100,6 +100,27 @@ def test_runs_are_written_skipped_when_unchanged_and_resumed(tmp_path):
     assert not [f for f in os.listdir(paths[0].parent) if not f.endswith(".npz")]  # no temp files
 
 
+def test_runs_without_contact_outputs_hold_the_same_accelerations(tmp_path):
+    """contact_outputs=false drops the per-wheel forces, not a bit of the accelerations; a
+    campaign that later asks for them is told how to get them."""
+    full = simulate_campaign(_cfg(tmp_path / "a", "simulate.scenarios=[Sc4]"))[0]
+    lean = simulate_campaign(_cfg(tmp_path / "b", "simulate.scenarios=[Sc4]",
+                                  "simulate.contact_outputs=false"))[0]
+    a, b = read_run(full), read_run(lean)
+    assert np.array_equal(a.acc, b.acc) and a.meta["input_hash"] == b.meta["input_hash"]
+    with np.load(full) as zf, np.load(lean) as zl:
+        dropped = set(zf.files) - set(zl.files)
+    assert {"wheel_force_z_N", "creep_force_y_N", "flange_force_N"} <= dropped
+    assert not {"acc", "time_s", "distance_m"} & dropped
+    assert lean.stat().st_size < 0.5 * full.stat().st_size
+    assert (a.meta["contact_outputs"], b.meta["contact_outputs"]) == (True, False)
+    with pytest.raises(FileExistsError, match=r"Sc4_v100_seed0.*without contact outputs "
+                                              r"\(simulate.contact_outputs=false\)"):
+        simulate_campaign(_cfg(tmp_path / "b", "simulate.scenarios=[Sc4]"))
+    with pytest.raises(ValueError, match="simulate.contact_outputs = 'no'"):
+        plan_runs(_cfg(tmp_path, "simulate.contact_outputs=no"))
+
+
 def test_changed_inputs_are_an_error_unless_overwrite(tmp_path):
     simulate_campaign(_cfg(tmp_path, "simulate.scenarios=[Sc1]"))
     changed = _cfg(tmp_path, "simulate.scenarios=[Sc1]", "simulate.fs_hz=250")

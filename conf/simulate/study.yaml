@@ -14,6 +14,8 @@ payload_kg: 0.0            # extra carbody mass [kg] on top of the empty benchma
 payload_variation: null    # or {max_kg: 4000}: payload_kg + U[0, max_kg] per (seed, speed)
 n_jobs: 2                  # worker processes; one batch = all scenarios of one (seed, speed)
 overwrite: false           # a run file whose inputs changed is an error; true re-simulates every run
+contact_outputs: true      # false: accelerations only, no per-wheel contact forces (a third of the
+                           # file, 17 of 46 MB at 100 km/h; the features and the bank read nothing else)
 # The campaign's excitation: these keys replace the irregularity group's, null keeps the group's
 # value (the study: 5-1000 m, 87 harmonics per decade). simulate=extended sets 1 m.
 irregularity:

@@ -34,7 +34,7 @@ GROUP_KEYS: dict[str, Schema] = {
         "speed_sampling": ("range_kmh", "per_seed"), "seeds": None, "fs_hz": None,
         "substeps": None, "s_start_m": None, "s_end_m": None, "sensor_noise": ("std_ms2",),
         "payload_kg": None, "payload_variation": ("max_kg",), "n_jobs": None,
-        "overwrite": None,
+        "overwrite": None, "contact_outputs": None,
         "irregularity": None,  # its keys are checked by apps.simulate.campaign_irregularity
     },
     "coach_observer": {  # conf/coach_observer/*.yaml, damperml.apps.detect

@@ -225,6 +225,9 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
     if contact_digest is not None:
         common["contact_input_sha256"] = contact_digest
     out_dir = Path(cfg.paths.raw_dir) / str(sim.campaign)
+    contact_outputs = sim.get("contact_outputs", True)
+    if not isinstance(contact_outputs, bool):
+        raise ValueError(f"simulate.contact_outputs = {contact_outputs!r}; expected true or false")
     batches = []
     for seed in seeds:
         for speed in _speeds_for_seed(sim, seed):
@@ -264,6 +267,8 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
                     "sensor_noise": common["sensor_noise"],
                     "input_hash": h,
                     "damperml_version": damperml.__version__,
+                    # what the file holds, not an input: the same run either way
+                    "contact_outputs": contact_outputs,
                 }
                 batch.append(RunSpec(run_id, sc, speed, seed, payload, h, out_dir / f"{run_id}.npz", meta))
             batches.append(batch)
@@ -332,11 +337,17 @@ def _is_done(spec: RunSpec, overwrite: bool) -> bool:
     if overwrite or not spec.path.exists():
         return False
     try:
-        old_hash = read_run_meta(spec.path).get("input_hash")
+        old_meta = read_run_meta(spec.path)
     except (OSError, ValueError) as exc:  # unreadable file: recompute and replace it
         log.warning("run %s: existing file unreadable (%s); recomputing", spec.run_id, exc)
         return False
+    old_hash = old_meta.get("input_hash")
     if old_hash == spec.input_hash:
+        if spec.meta["contact_outputs"] and old_meta.get("contact_outputs", True) is False:
+            raise FileExistsError(
+                f"run {spec.run_id}: {spec.path} was written without contact outputs "
+                "(simulate.contact_outputs=false) and they are asked for now; set "
+                "simulate.overwrite=true to add them, or use another simulate.campaign")
         return True
     raise FileExistsError(
         f"run {spec.run_id}: {spec.path} exists with input hash {old_hash}, but the inputs now hash "
@@ -382,7 +393,10 @@ def simulate_and_write_batch(cfg_yaml: str, batch: list[RunSpec]) -> list[str]:
     sections = [[int(sec.number), float(sec.start_m), float(sec.end_m)] for sec in layout.sections]
     for spec, result in zip(batch, results):
         simulated = {k: result.meta[k] for k in SIMULATED_META}
-        write_run(spec.path, result.arrays(), {**spec.meta, **simulated, "sections": sections})
+        arrays = result.arrays()
+        if not spec.meta["contact_outputs"]:
+            arrays = {k: v for k, v in arrays.items() if k not in result.extra}
+        write_run(spec.path, arrays, {**spec.meta, **simulated, "sections": sections})
     return [spec.run_id for spec in batch]
 
 
