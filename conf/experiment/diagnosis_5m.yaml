@@ -15,7 +15,7 @@ simulate:
 
 features:
   campaign: [diagnosis-5m, diagnosis-5m-test]
-  version: diagnosis-5m-transmissibility-v1
+  version: diagnosis-5m-transmissibility-v2   # v1: seeds 0-11
 
 tracking:
   experiment_name: damperml-diagnosis-5m
