@@ -21,10 +21,10 @@ from damperml.runs import read_run
 def test_identical_variants_share_a_campaign_and_bad_plans_are_named():
     settings = compose_config("+robustness=default").robustness
     variants = robustness.plan_variants(settings)
-    # the reference condition appears on five axes and is one campaign
+    # the reference condition appears on six axes and is one campaign
     reference = {v.campaign for v in variants if len(v.overrides) == len(settings.base)}
     assert len(reference) == 1
-    assert len({v.campaign for v in variants}) == len(variants) - 4
+    assert len({v.campaign for v in variants}) == len(variants) - 5
     with pytest.raises(ValueError, match="robustness.axes is empty"):
         robustness.plan_variants({"axes": {}})
     with pytest.raises(ValueError, match="axes.speed has no variants"):

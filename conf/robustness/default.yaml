@@ -54,3 +54,9 @@ axes:
                              vehicle.secondary.c_vertical_Ns_m=18.0e3, vehicle.mass.carbody_kg=35200.0]}
     - {value: B, overrides: [vehicle.primary.k_vertical_N_m=1098.0e3,
                              vehicle.secondary.c_vertical_Ns_m=22.0e3, vehicle.mass.carbody_kg=28800.0]}
+  # The wheel-rail contact (issue 13): the models were trained on the linear contact; the real
+  # S1002/UIC60 profiles with Hertz patches and FASTSIM are the rails a fleet runs on (at the
+  # reference 120 km/h, below the profile coach's nonlinear critical speed of 144.5 km/h).
+  contact:
+    - {value: linear, overrides: []}
+    - {value: profile, overrides: [vehicle=manchester_coach_profile]}
