@@ -9,6 +9,7 @@ from conftest import compose_config
 from damperml.apps import simulate as simulate_app
 from damperml.apps.simulate import campaign_irregularity, plan_runs, simulate_campaign
 from damperml.channels import CHANNELS
+from damperml.ml.features import run_features
 from damperml.runs import read_run
 from damperml.sim.simulation import critical_speed_kmh
 from damperml.sim.vehicle import load_vehicle
@@ -114,6 +115,13 @@ def test_runs_without_contact_outputs_hold_the_same_accelerations(tmp_path):
     assert not {"acc", "time_s", "distance_m"} & dropped
     assert lean.stat().st_size < 0.5 * full.stat().st_size
     assert (a.meta["contact_outputs"], b.meta["contact_outputs"]) == (True, False)
+    # the same run gives the same samples, whatever else its file holds
+    cfg = {"kind": "transmissibility", "bins": {"width_hz": 1.0, "count": 20},
+           "welch": {"segment_s": 2.0}, "normalisation": "none", "min_record_s": 3.0}
+    (Xa, rows_a), (Xb, rows_b) = run_features(a, cfg), run_features(b, cfg)
+    assert np.array_equal(Xa, Xb) and len(rows_a) > 0
+    assert [{k: v for k, v in r.items() if k != "run_hash"} for r in rows_a] == \
+        [{k: v for k, v in r.items() if k != "run_hash"} for r in rows_b]
     with pytest.raises(FileExistsError, match=r"Sc4_v100_seed0.*without contact outputs "
                                               r"\(simulate.contact_outputs=false\)"):
         simulate_campaign(_cfg(tmp_path / "b", "simulate.scenarios=[Sc4]"))

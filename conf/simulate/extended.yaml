@@ -21,3 +21,4 @@ payload_variation: {max_kg: 4000.0}     # up to ~50 passengers
 # primary dampers act; 1 m reaches 22-44 Hz. The German spectrum carried down to 1 m, 261
 # harmonics (docs/track.md: the choice, and statistics per wavelength band).
 irregularity: {wavelength_min_m: 1.0}
+contact_outputs: false     # accelerations only: 15 instead of 46 MB a run (campaigns of 1000s of runs)

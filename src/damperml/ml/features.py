@@ -944,7 +944,9 @@ def analysis_windows(
 
 
 _META_RESERVED = {"run_id", "campaign", "scenario", "category", "damper_fractions", "speed_kmh",
-                  "seed", "sections", "fs_hz", "run_format"}
+                  "seed", "sections", "fs_hz", "run_format",
+                  # what the file holds, not what the run is: the same run, the same rows
+                  "contact_outputs"}
 
 
 def _scalar_meta(meta: Mapping) -> dict[str, Any]:
