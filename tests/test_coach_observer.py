@@ -338,6 +338,28 @@ def test_bank_on_a_noisy_campaign_with_payload_finds_1L_and_clears_the_nominal(
     assert nominal.extra["nuisance"]["payload_kg"] >= 2000.0
 
 
+def test_without_a_noise_band_the_likelihood_reads_the_sensor_noise(coach):
+    """At 0.5 m and 120 km/h the rails excite up to 67 Hz: no band above it is left for the
+    PSD floor (87-90 Hz). The noise level then comes from the likelihood: the 0.05 m/s^2 in
+    the data within 20 %, and 1L at 10 % is found; with the floor alone (0.002 m/s^2) the
+    filters trust noisy measurements and miss it (the robustness study's 5 underestimated
+    passages at 0.5 m)."""
+    cfg = {**load_config_group("irregularity", "german_high"), "wavelength_min_m": 0.5}
+    irr = load_irregularities(cfg, seed=100)
+    runs = simulate_batch(coach, load_track("zmigrod"), irr, 120.0, [None, {"1L": 0.1}],
+                          s_start_m=3300.0, s_end_m=4100.0, sensor_noise=0.05, rng=5)
+    bank = make_bank("coach_observer.bank.payload_kg=[0.0]", coach=coach)
+    nominal = bank.assess(runs[0].acc, 120.0, 200.0, wavelength_min_m=0.5)
+    assert nominal.extra["sensor_noise_method"] == kalman_bank.NO_BAND_LIKELIHOOD
+    np.testing.assert_allclose(nominal.extra["sensor_noise_ms2"], 0.05, rtol=0.2)
+    assert nominal.category == 0
+    assert bank.assess(runs[1].acc, 120.0, 200.0, wavelength_min_m=0.5).category == 2
+    floor = make_bank("coach_observer.bank.payload_kg=[0.0]",
+                      "coach_observer.bank.sensor_noise.no_band=floor", coach=coach)
+    alone = floor.assess(runs[1].acc, 120.0, 200.0, wavelength_min_m=0.5)
+    assert alone.extra["sensor_noise_method"] == "fixed (no band)" and alone.category < 2
+
+
 def test_nuisance_search_finds_the_vertex_of_a_parabola():
     cands = (0.0625, 0.25, 1.0, 4.0, 16.0)
     best = 0.7

@@ -32,8 +32,10 @@ bank:
     method: psd_floor             # psd_floor | fixed (model_options.sensor_noise_ms2 alone)
     band_start_factor: 1.3        # band from 1.3 V / wavelength_min_m ...
     band_end_fraction: 0.9        # ... to 0.9 of the Nyquist frequency
-    min_band_hz: 10.0             # a narrower band: fixed, with a warning
+    min_band_hz: 10.0             # a narrower band (0.5 m at 120 km/h: 87-90 Hz) leaves no floor:
     segment_s: 2.56               # Welch segments [s]
+    no_band: likelihood           #   then one level for every channel by likelihood | floor (alone)
+    levels_ms2: [0.005, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32]   # its candidates [m/s^2]
   window_m: 100.0                 # the section is scored in windows of this length [m] (null: one)
   aggregate: paired               # paired | trimmed | median | sum of the window log-likelihoods
   trim: 0.2                       #   (paired, trimmed, median: robust to local events)

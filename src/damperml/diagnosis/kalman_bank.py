@@ -32,7 +32,7 @@ import logging
 import math
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -656,10 +656,17 @@ class SensorNoiseSettings:
         End of the band as a fraction of the Nyquist frequency (below 1: Welch's window
         leaks at the Nyquist frequency).
     min_band_hz : float
-        A band narrower than this [Hz] (a short wavelength at a high speed) falls back to
-        ``fixed`` for that record, with a warning.
+        A band narrower than this [Hz] (a short wavelength at a high speed: at 0.5 m and 120
+        km/h the excitation reaches 67 Hz) leaves no floor to read; then ``no_band`` decides.
     segment_s : float
         Welch segment length [s].
+    no_band : {"likelihood", "floor"}
+        Without a band: ``likelihood`` estimates one noise level for every channel by
+        maximum likelihood under the reference hypothesis, over ``levels_ms2`` (refined in
+        log scale, as the model-error factor); ``floor`` uses the floor alone (with a
+        warning), which makes the filters trust noisy measurements.
+    levels_ms2 : tuple of float
+        Candidate noise standard deviations [m/s^2] for ``no_band: likelihood``.
     """
 
     method: str
@@ -667,8 +674,11 @@ class SensorNoiseSettings:
     band_end_fraction: float
     min_band_hz: float
     segment_s: float
+    no_band: str = "likelihood"
+    levels_ms2: tuple[float, ...] = (0.005, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32)
 
     METHODS = ("psd_floor", "fixed")
+    NO_BAND = ("likelihood", "floor")
 
     @classmethod
     def from_mapping(cls, settings: Mapping[str, Any]) -> SensorNoiseSettings:
@@ -680,7 +690,8 @@ class SensorNoiseSettings:
             A missing or unknown key, an unknown method or a value out of range.
         """
         settings = dict(settings)
-        keys = ("method", "band_start_factor", "band_end_fraction", "min_band_hz", "segment_s")
+        keys = ("method", "band_start_factor", "band_end_fraction", "min_band_hz", "segment_s",
+                "no_band", "levels_ms2")
         missing = sorted(set(keys) - set(settings))
         unknown = sorted(set(settings) - set(keys))
         if missing or unknown:
@@ -688,16 +699,28 @@ class SensorNoiseSettings:
         if settings["method"] not in cls.METHODS:
             raise ValueError(f"sensor_noise.method must be one of {cls.METHODS}, got "
                              f"{settings['method']!r}")
+        if settings["no_band"] not in cls.NO_BAND:
+            raise ValueError(f"sensor_noise.no_band must be one of {cls.NO_BAND}, got "
+                             f"{settings['no_band']!r}")
+        levels = tuple(sorted(float(v) for v in settings["levels_ms2"]))
+        if len(levels) < 3 or len(set(levels)) != len(levels) or not all(
+                np.isfinite(v) and v > 0 for v in levels):
+            raise ValueError(f"sensor_noise.levels_ms2 must be >= 3 distinct positive numbers "
+                             f"[m/s^2], got {settings['levels_ms2']!r}")
         out = cls(str(settings["method"]),
                   check_positive("sensor_noise.band_start_factor", settings["band_start_factor"]),
                   check_positive("sensor_noise.band_end_fraction", settings["band_end_fraction"]),
                   check_positive("sensor_noise.min_band_hz", settings["min_band_hz"]),
-                  check_positive("sensor_noise.segment_s", settings["segment_s"]))
+                  check_positive("sensor_noise.segment_s", settings["segment_s"]),
+                  str(settings["no_band"]), levels)
         if out.band_end_fraction > 1:
             raise ValueError(f"sensor_noise.band_end_fraction must be <= 1, got "
                              f"{out.band_end_fraction!r}")
         return out
 
+
+NO_BAND_LIKELIHOOD = "likelihood (no band)"
+"""``Assessment.extra["sensor_noise_method"]`` when the noise level came from the likelihood."""
 
 _BANK_SET_KEYWORDS = ("coach", "speed_kmh", "damper_fractions", "lateral_acc_ms2")
 """Arguments of :func:`coach_filter_model` the bank sets itself (not ``model_options``)."""
@@ -1180,6 +1203,12 @@ class KalmanFilterBank:
                                      {**common, "R": self._pooled_covariance(sigma)},
                                      cache_filters=True)
         with threadpool_limits(limits=1, user_api="blas"):
+            if noise_method == NO_BAND_LIKELIHOOD:
+                sigma = np.full(y.shape[1], self._likelihood_sensor_noise(ctx_nuisance))
+                common["R"] = self._measurement_covariance(sigma)
+                ctx = replace(ctx, R=common["R"])
+                ctx_nuisance = replace(ctx_nuisance,
+                                                   R=self._pooled_covariance(sigma))
             nuisance, nuisance_ll = self._estimate_nuisance(ctx_nuisance)
             scores = [self._window_log_likelihood(h, ctx, nuisance) for h in self.hypotheses]
         names = [h.name for h in self.hypotheses]
@@ -1241,6 +1270,11 @@ class KalmanFilterBank:
         lo = settings.band_start_factor * float(speed_kmh) / 3.6 / wavelength_min_m
         hi = settings.band_end_fraction * float(fs_hz) / 2.0
         if hi - lo < settings.min_band_hz:
+            if settings.no_band == "likelihood":
+                log.info("no sensor-noise band above the excitation (%.1f-%.1f Hz, narrower "
+                         "than %.1f Hz): the noise level by likelihood", lo, hi,
+                         settings.min_band_hz)
+                return zeros, NO_BAND_LIKELIHOOD
             log.warning("no sensor-noise band above the excitation (%.1f-%.1f Hz, narrower than "
                         "%.1f Hz): the noise floor %.3g m/s^2 alone", lo, hi,
                         settings.min_band_hz, self.model_options["sensor_noise_ms2"])
@@ -1255,6 +1289,35 @@ class KalmanFilterBank:
         body_y = [CHANNELS.index("carbody_1_y"), CHANNELS.index("carbody_2_y")]
         anc = float(np.median(acc[mask][:, body_y].mean(axis=1)))
         return self.curving_step_ms2 * round(anc / self.curving_step_ms2)
+
+    def _likelihood_sensor_noise(self, ctx: _RecordContext) -> float:
+        """One sensor-noise level for every channel [m/s^2] by maximum likelihood under the
+        reference hypothesis, the other nuisances at their start values: a hill climb over
+        ``sensor_noise.levels_ms2``, then the parabola's vertex in log scale.
+
+        Used where the excitation leaves no band to read the noise floor from. Sensor noise
+        and model error both widen the innovations, but white noise on the measurements
+        and noise through the vehicle's dynamics have different spectra: the likelihood
+        separates them.
+        """
+        ref = next(h for h in self.hypotheses if h.name == self.reference)
+        kind = "sum" if self.aggregate == "sum" else "median"
+        levels = self.sensor_noise.levels_ms2
+        start = self._start_nuisance()
+        p = ctx.y.shape[1]
+
+        def evaluate(indices: list[int]) -> list[float]:
+            out = []
+            for i in indices:
+                level_ctx = replace(
+                    ctx, R=self._measurement_covariance(np.full(p, levels[i])))
+                per_window, _ = self._window_log_likelihood(ref, level_ctx, start)
+                out.append(_aggregate_windows(per_window, kind, self.trim))
+            return out
+
+        middle = min(range(len(levels)), key=lambda i: abs(math.log(levels[i] / 0.05)))
+        scores = _hill_climb(len(levels), middle, evaluate)
+        return _refined_candidate(levels, scores, log_scale=True)
 
     def _start_nuisance(self) -> dict[str, float]:
         """Values before the estimate: the noise factor and parameter factors nearest 1, the
