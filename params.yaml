@@ -415,6 +415,15 @@ coach_observer:
       band_end_fraction: 0.9
       min_band_hz: 10.0
       segment_s: 2.56
+      no_band: likelihood
+      levels_ms2:
+      - 0.005
+      - 0.01
+      - 0.02
+      - 0.04
+      - 0.08
+      - 0.16
+      - 0.32
     window_m: 100.0
     aggregate: paired
     trim: 0.2
