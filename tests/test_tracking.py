@@ -268,6 +268,21 @@ def test_model_carries_its_features_config_by_every_uri(store, tmp_path):
         tracking.resolve_model(f"runs:/{'0' * 32}/model", store)
 
 
+def test_a_new_champion_keeps_the_old_one_reachable(store, tmp_path):
+    """Registering a better run (a retraining, or the demo on the same store) moves
+    @champion; the version it leaves gets @previous_champion instead of losing every alias."""
+    from mlflow.tracking import MlflowClient
+
+    first = _training_run(tmp_path, {"passage_accuracy": 0.5})
+    tracking.register_champion(["unit"], uri=store)
+    better = _training_run(tmp_path, {"passage_accuracy": 0.9})
+    tracking.register_champion(["unit"], uri=store)
+    client = MlflowClient(store)
+    name = tracking.DIAGNOSIS_MODEL_NAME
+    assert client.get_model_version_by_alias(name, "champion").run_id == better
+    assert client.get_model_version_by_alias(name, tracking.PREVIOUS_CHAMPION).run_id == first
+
+
 def test_validation_figures_of_different_validation_sets_never_compete(store, tmp_path, capsys):
     """A run validated on 3 easy seeds must not beat one validated on 6 others: ranking runs of
     two datasets (or two validation subsets) is refused, naming both; --dataset chooses."""
@@ -312,6 +327,8 @@ def test_register_champion_by_validation_only_then_promote(store, tmp_path, caps
     # registering again moves nothing and adds no version
     tracking.register_champion(["unit"], uri=store)
     assert len(client.search_model_versions(f"name='{name}'")) == 2
+    with pytest.raises(Exception, match="previous_champion"):  # nothing has moved yet
+        client.get_model_version_by_alias(name, tracking.PREVIOUS_CHAMPION)
     # one command promotes the challenger; the old champion stays reachable
     assert tracking.main(["--tracking-uri", store, "promote"]) == 0
     assert f"models:/{name}@champion -> version {out['challenger'].version}" in \

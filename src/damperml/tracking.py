@@ -78,6 +78,7 @@ __all__ = [
     "MAX_PARAM_LENGTH",
     "MODEL_URI_TAG",
     "PARENT_RUN_FILE",
+    "PREVIOUS_CHAMPION",
     "VALIDATION_ORDER",
     "MLflowRun",
     "MLflowSweepCallback",
@@ -139,6 +140,9 @@ CHAMPION = "champion"
 """Alias of the model version in service."""
 CHALLENGER = "challenger"
 """Alias of the next-best model version, promoted with :func:`promote`."""
+PREVIOUS_CHAMPION = "previous_champion"
+"""Alias of the version that held ``champion`` before it moved (by registering or promoting),
+so a retraining or a demo run on the same store never loses the model a depot was using."""
 VALIDATION_ORDER: tuple[str, ...] = (
     "val_final_passage_accuracy DESC",
     "val_final_combined_accuracy DESC",
@@ -1425,10 +1429,27 @@ def register_model_version(model_uri: str, name: str = DIAGNOSIS_MODEL_NAME, *,
                 "damperml.source_run_id": resolved.run_id}
         mv = with_retry(lambda: mlflow.register_model(source, name, tags=tags))
     for alias in aliases:
+        if alias == CHAMPION:
+            _keep_previous_champion(client, name, str(mv.version))
         with_retry(lambda a=alias: client.set_registered_model_alias(name, a, str(mv.version)))
     log.info("registered model %s version %s (run %s)%s", name, mv.version, resolved.run_id,
              f", aliases {list(aliases)}" if aliases else "")
     return mv
+
+
+def _keep_previous_champion(client, name: str, new_version: str) -> None:
+    """Before ``champion`` moves to ``new_version``, the version holding it gets
+    :data:`PREVIOUS_CHAMPION` (nothing when there is none or it is the same version)."""
+    from mlflow.exceptions import MlflowException
+
+    try:
+        old = with_retry(lambda: client.get_model_version_by_alias(name, CHAMPION))
+    except MlflowException:  # no champion yet
+        return
+    if str(old.version) != new_version:
+        with_retry(lambda: client.set_registered_model_alias(name, PREVIOUS_CHAMPION,
+                                                             str(old.version)))
+        log.info("%s@%s: version %s (was @%s)", name, PREVIOUS_CHAMPION, old.version, CHAMPION)
 
 
 def _order_key(order_by: Sequence[str]):
@@ -1575,7 +1596,7 @@ def register_champion(experiment_names: Sequence[str], *, name: str = DIAGNOSIS_
 
 def promote(name: str = DIAGNOSIS_MODEL_NAME, *, uri: str | None = None,
             from_alias: str = CHALLENGER, to_alias: str = CHAMPION,
-            previous_alias: str | None = "previous_champion"):
+            previous_alias: str | None = PREVIOUS_CHAMPION):
     """Move alias ``to_alias`` to the version that holds ``from_alias``.
 
     ``from_alias`` is removed; the version that held ``to_alias`` keeps ``previous_alias``
