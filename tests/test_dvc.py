@@ -38,10 +38,9 @@ def _compose_like_dvc(out: Path, overrides: list[str]) -> str:
     return out.read_text()
 
 
-@pytest.fixture(scope="module")
-def dvc_copy(tmp_path_factory):
-    """The pipeline files in a fresh git repository (no data, no DVC cache), like a clone."""
-    root = tmp_path_factory.mktemp("clone")
+def _pipeline_clone(root: Path) -> Path:
+    """The pipeline files in a fresh git repository at ``root`` (no data, no DVC cache), like
+    a clone."""
     for name in ("dvc.yaml", "params.yaml"):
         shutil.copy(REPO / name, root / name)
     (root / ".dvc").mkdir()
@@ -51,6 +50,12 @@ def dvc_copy(tmp_path_factory):
     shutil.copytree(REPO / "src", root / "src", ignore=ignore)
     subprocess.run(["git", "init", "-q"], cwd=root, check=True)
     return root
+
+
+@pytest.fixture(scope="module")
+def dvc_copy(tmp_path_factory):
+    """The pipeline files in a fresh git repository (no data, no DVC cache), like a clone."""
+    return _pipeline_clone(tmp_path_factory.mktemp("clone"))
 
 
 @pytest.fixture(scope="module")
@@ -268,15 +273,8 @@ def test_exp_run_dry_accepts_the_retraining_overrides(tmp_path):
     params.yaml with the overrides and would run every stage; a misspelt key is refused."""
     root = tmp_path / "clone"
     root.mkdir()
-    for name in ("dvc.yaml", "params.yaml"):
-        shutil.copy(REPO / name, root / name)
-    (root / ".dvc").mkdir()
-    shutil.copy(REPO / ".dvc" / "config", root / ".dvc" / "config")
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
-    shutil.copytree(REPO / "conf", root / "conf", ignore=ignore)
-    shutil.copytree(REPO / "src", root / "src", ignore=ignore)
+    _pipeline_clone(root)
     git = ["git", "-c", "user.email=test@example.invalid", "-c", "user.name=test"]
-    subprocess.run(["git", "init", "-q"], cwd=root, check=True)
     subprocess.run(["git", "add", "-A"], cwd=root, check=True)
     subprocess.run([*git, "commit", "-qm", "pipeline"], cwd=root, check=True)
     # --dry runs nothing, so the inputs of the later stages are stand-ins (copied with -C
