@@ -337,5 +337,9 @@ def test_register_champion_by_validation_only_then_promote(store, tmp_path, caps
     assert client.get_model_version_by_alias(name, "previous_champion").run_id == best
     with pytest.raises(ValueError, match="no alias 'challenger'"):
         tracking.promote(name, uri=store)
+    # undoing the promotion swaps the two back (the README's promote --from previous_champion)
+    tracking.promote(name, uri=store, from_alias=tracking.PREVIOUS_CHAMPION)
+    assert client.get_model_version_by_alias(name, "champion").run_id == best
+    assert client.get_model_version_by_alias(name, "previous_champion").run_id == second
     with pytest.raises(ValueError, match="'nosuch' does not exist"):
         tracking.rank_training_runs(["nosuch"], uri=store)

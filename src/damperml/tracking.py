@@ -49,6 +49,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -1429,27 +1430,27 @@ def register_model_version(model_uri: str, name: str = DIAGNOSIS_MODEL_NAME, *,
                 "damperml.source_run_id": resolved.run_id}
         mv = with_retry(lambda: mlflow.register_model(source, name, tags=tags))
     for alias in aliases:
-        if alias == CHAMPION:
-            _keep_previous_champion(client, name, str(mv.version))
-        with_retry(lambda a=alias: client.set_registered_model_alias(name, a, str(mv.version)))
+        _move_alias(client, name, alias, str(mv.version),
+                    PREVIOUS_CHAMPION if alias == CHAMPION else None)
     log.info("registered model %s version %s (run %s)%s", name, mv.version, resolved.run_id,
              f", aliases {list(aliases)}" if aliases else "")
     return mv
 
 
-def _keep_previous_champion(client, name: str, new_version: str) -> None:
-    """Before ``champion`` moves to ``new_version``, the version holding it gets
-    :data:`PREVIOUS_CHAMPION` (nothing when there is none or it is the same version)."""
+def _move_alias(client, name: str, alias: str, version: str, previous_alias: str | None):
+    """Point ``alias`` of ``name`` at ``version``; the version that held it before (if another)
+    gets ``previous_alias`` (None: no alias). Returns that version, or None."""
     from mlflow.exceptions import MlflowException
 
     try:
-        old = with_retry(lambda: client.get_model_version_by_alias(name, CHAMPION))
-    except MlflowException:  # no champion yet
-        return
-    if str(old.version) != new_version:
-        with_retry(lambda: client.set_registered_model_alias(name, PREVIOUS_CHAMPION,
+        old = with_retry(lambda: client.get_model_version_by_alias(name, alias))
+    except MlflowException:  # nobody held it
+        old = None
+    with_retry(lambda: client.set_registered_model_alias(name, alias, version))
+    if old is not None and previous_alias and str(old.version) != version:
+        with_retry(lambda: client.set_registered_model_alias(name, previous_alias,
                                                              str(old.version)))
-        log.info("%s@%s: version %s (was @%s)", name, PREVIOUS_CHAMPION, old.version, CHAMPION)
+    return old
 
 
 def _order_key(order_by: Sequence[str]):
@@ -1533,10 +1534,7 @@ def rank_training_runs(experiment_names: Sequence[str], *, uri: str | None = Non
     runs = [r for r in runs if MODEL_URI_TAG in r.data.tags]
     if dataset is not None:
         runs = [r for r in runs if r.data.params.get("features.version") == str(dataset)]
-    groups: dict[tuple[str, str], int] = {}
-    for r in runs:
-        key = _validation_set(r)
-        groups[key] = groups.get(key, 0) + 1
+    groups = Counter(_validation_set(r) for r in runs)
     if len(groups) > 1:
         listed = "; ".join(f"{data}, validation {val or '(not logged)'}: {n} run(s)"
                            for (data, val), n in sorted(groups.items()))
@@ -1612,20 +1610,13 @@ def promote(name: str = DIAGNOSIS_MODEL_NAME, *, uri: str | None = None,
     ValueError
         ``name`` has no version with ``from_alias``.
     """
-    from mlflow.exceptions import MlflowException
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(uri)
     new = _model_version(client, f"models:/{name}@{from_alias}", name, from_alias, True)
-    try:
-        old = with_retry(lambda: client.get_model_version_by_alias(name, to_alias))
-    except MlflowException:
-        old = None
-    with_retry(lambda: client.set_registered_model_alias(name, to_alias, str(new.version)))
+    # from_alias goes first: undoing a promotion (--from previous_champion) sets it again
     with_retry(lambda: client.delete_registered_model_alias(name, from_alias))
-    if old is not None and previous_alias and str(old.version) != str(new.version):
-        with_retry(lambda: client.set_registered_model_alias(name, previous_alias,
-                                                             str(old.version)))
+    old = _move_alias(client, name, to_alias, str(new.version), previous_alias)
     log.info("%s: version %s is now %r (was %s)", name, new.version, to_alias,
              "none" if old is None else old.version)
     return new
@@ -1639,8 +1630,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     * ``register-best --experiment E [--experiment F] [--name N] [--parent RUN_ID]
       [--dataset VERSION] [--alias A ...]``: the best training runs by validation become
-      ``champion`` and ``challenger``, or the given aliases in rank order (``--alias challenger``: the best
-      run of a retraining becomes the challenger, the champion stays) (:func:`register_champion`);
+      ``champion`` and ``challenger``, or the given aliases in rank order (``--alias
+      challenger``: the best run of a retraining becomes the challenger, the champion stays)
+      (:func:`register_champion`);
     * ``register RUN_ID_OR_URI [--name N] [--alias A ...]`` (:func:`register_model_version`);
     * ``promote [--name N] [--from challenger] [--to champion]`` (:func:`promote`).
     """
