@@ -225,7 +225,7 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
     if contact_digest is not None:
         common["contact_input_sha256"] = contact_digest
     out_dir = Path(cfg.paths.raw_dir) / str(sim.campaign)
-    contact_outputs = sim.get("contact_outputs", True)
+    contact_outputs = sim.contact_outputs
     if not isinstance(contact_outputs, bool):
         raise ValueError(f"simulate.contact_outputs = {contact_outputs!r}; expected true or false")
     batches = []

@@ -1207,8 +1207,7 @@ class KalmanFilterBank:
                 sigma = np.full(y.shape[1], self._likelihood_sensor_noise(ctx_nuisance))
                 common["R"] = self._measurement_covariance(sigma)
                 ctx = replace(ctx, R=common["R"])
-                ctx_nuisance = replace(ctx_nuisance,
-                                                   R=self._pooled_covariance(sigma))
+                ctx_nuisance = replace(ctx_nuisance, R=self._pooled_covariance(sigma))
             nuisance, nuisance_ll = self._estimate_nuisance(ctx_nuisance)
             scores = [self._window_log_likelihood(h, ctx, nuisance) for h in self.hypotheses]
         names = [h.name for h in self.hypotheses]
@@ -1300,24 +1299,30 @@ class KalmanFilterBank:
         and noise through the vehicle's dynamics have different spectra: the likelihood
         separates them.
         """
-        ref = next(h for h in self.hypotheses if h.name == self.reference)
-        kind = "sum" if self.aggregate == "sum" else "median"
         levels = self.sensor_noise.levels_ms2
         start = self._start_nuisance()
         p = ctx.y.shape[1]
 
         def evaluate(indices: list[int]) -> list[float]:
-            out = []
-            for i in indices:
-                level_ctx = replace(
-                    ctx, R=self._measurement_covariance(np.full(p, levels[i])))
-                per_window, _ = self._window_log_likelihood(ref, level_ctx, start)
-                out.append(_aggregate_windows(per_window, kind, self.trim))
-            return out
+            return [self._reference_log_likelihood(
+                replace(ctx, R=self._measurement_covariance(np.full(p, levels[i]))), start)
+                for i in indices]
 
+        # the climb starts at the level nearest the campaigns' 0.05 m/s^2 (fewest steps there)
         middle = min(range(len(levels)), key=lambda i: abs(math.log(levels[i] / 0.05)))
         scores = _hill_climb(len(levels), middle, evaluate)
         return _refined_candidate(levels, scores, log_scale=True)
+
+    def _reference_log_likelihood(self, ctx: _RecordContext,
+                                  nuisance: Mapping[str, float]) -> float:
+        """The record's log-likelihood under the reference hypothesis, what every nuisance
+        estimate maximises: the window log-likelihoods' median (robust to local events,
+        which would inflate the model error) times their number, or their sum with
+        ``aggregate="sum"``."""
+        ref = next(h for h in self.hypotheses if h.name == self.reference)
+        per_window, _ = self._window_log_likelihood(ref, ctx, nuisance)
+        return _aggregate_windows(per_window, "sum" if self.aggregate == "sum" else "median",
+                                  self.trim)
 
     def _start_nuisance(self) -> dict[str, float]:
         """Values before the estimate: the noise factor and parameter factors nearest 1, the
@@ -1338,21 +1343,16 @@ class KalmanFilterBank:
         (:meth:`_start_nuisance`), then (``refine``) the parabola's vertex. Returns the
         values and, per estimated parameter, the log-likelihood of each candidate visited.
         """
-        ref = next(h for h in self.hypotheses if h.name == self.reference)
-        # the median, not the trimmed mean: local events would inflate the model error
-        kind = "sum" if self.aggregate == "sum" else "median"
         values = self._start_nuisance()
         table: dict[str, dict[float, float]] = {}
         for name, cands in self.nuisance.items():
             if len(cands) == 1:
                 continue
 
-            def one(i: int, name: str = name, cands: tuple[float, ...] = cands) -> float:
-                per_window, _ = self._window_log_likelihood(ref, ctx, {**values, name: cands[i]})
-                return _aggregate_windows(per_window, kind, self.trim)
-
-            def evaluate(indices: list[int], one: Callable[[int], float] = one) -> list[float]:
-                return [one(i) for i in indices]
+            def evaluate(indices: list[int], name: str = name,
+                         cands: tuple[float, ...] = cands) -> list[float]:
+                return [self._reference_log_likelihood(ctx, {**values, name: cands[i]})
+                        for i in indices]
 
             scores = _hill_climb(len(cands), cands.index(values[name]), evaluate)
             table[name] = {cands[i]: scores[i] for i in sorted(scores)}
