@@ -180,11 +180,11 @@ def _profile_call(coach, y=0.0, vy=0.0, psi=0.0, dpsi=0.0, kappa=0.0, ql=None, q
     pc = coach.profile_contact
     q0 = coach.static_wheel_load_N
     cpp = _contact_params(coach, 40.0)
-    out = np.zeros((2, 8))
+    out = np.zeros((1, 2, 8))
     fy, mz = profile_wheelset_contact(y, vy, psi, dpsi, kappa, q0 if ql is None else ql,
                                       q0 if qr is None else qr, cpp, pc.patches, pc.rail_shift,
-                                      pc.creep, out, np.zeros((2, 2, 12)), np.zeros((2, 2)))
-    return fy, mz, out
+                                      pc.creep, out, 0, np.zeros((2, 2, 12)), np.zeros((2, 4)))
+    return fy, mz, out[0]
 
 
 def test_profile_contact_centred_wheelset_has_no_net_force(profile_coach):
@@ -211,10 +211,17 @@ def test_profile_contact_restores_and_loads_the_flange(profile_coach):
     from damperml.sim.contact import _share_load
 
     rows = pc.patches[i, 0]
-    nrm = np.zeros(2)
-    _share_load(rows, q0, nrm)
-    assert nrm.min() > 0  # two-point contact: tread and flange root
-    assert nrm @ rows[:, 1] == pytest.approx(q0, rel=1e-9)  # column 1: cos(delta)
+    nrm = np.zeros((1, 4))
+    _share_load(rows[None], 0, q0, nrm)
+    assert nrm[0, :2].min() > 0  # two-point contact: tread and flange root
+    assert nrm[0, :2] @ rows[:, 1] == pytest.approx(q0, rel=1e-9)  # column 1: cos(delta)
+    # the cube roots Hertz's semi-axes scale with, shared and single-patch
+    np.testing.assert_allclose(nrm[0, 2:] ** 3, nrm[0, :2], rtol=1e-12)
+    i0 = int(np.argmin(np.abs(pc.table.y_m)))
+    _share_load(pc.patches[i0, 0][None], 0, q0, nrm)
+    assert nrm[0, 1] == 0.0 and nrm[0, 3] == 0.0  # the centred tread bears alone
+    assert nrm[0, 0] == pytest.approx(q0 / pc.patches[i0, 0, 0, 1], rel=1e-12)
+    assert nrm[0, 2] ** 3 == pytest.approx(nrm[0, 0], rel=1e-12)
 
 
 def test_rail_deflection_balances_the_flange_force(profile_coach):

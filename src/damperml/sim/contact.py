@@ -488,7 +488,7 @@ def normalised_creep_table(n_nodes: int = 33, poisson_ratio: float = 0.28,
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def creep_table_lookup(sx, sy, sp, log_ab, creep, t_max, ab0, dab):  # pragma: no cover
     """``(F_x, F_y) / (mu N)`` at normalised creepages and ``log(a/b)``: multilinear
     interpolation of :func:`normalised_creep_table` in ``t`` (``s = t / (1 - t^2)``) and
@@ -509,9 +509,8 @@ def creep_table_lookup(sx, sy, sp, log_ab, creep, t_max, ab0, dab):  # pragma: n
                 w2 = w1 * (w1_ if cj else 1.0 - w1_)
                 for ck in range(2):
                     w3 = w2 * (w2_ if ck else 1.0 - w2_)
-                    if w3 != 0.0:
-                        fx += w3 * creep[m + cm, i0 + ci, i1 + cj, i2 + ck, 0]
-                        fy += w3 * creep[m + cm, i0 + ci, i1 + cj, i2 + ck, 1]
+                    fx += w3 * creep[m + cm, i0 + ci, i1 + cj, i2 + ck, 0]
+                    fy += w3 * creep[m + cm, i0 + ci, i1 + cj, i2 + ck, 1]
     return fx, fy
 
 
@@ -562,47 +561,49 @@ def kernel_rows(patches: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.stack(cols, axis=-1))
 
 
-@njit(cache=True)
-def _patch_rows(patches, side, y, y0, step, out):  # pragma: no cover - compiled
-    """Interpolate both patches of one side at shift y (uniform grid, clamped): out (2, 12)."""
+@njit(cache=True, inline="always")
+def _patch_rows(patches, side, y, y0, step, out, o):  # pragma: no cover - compiled
+    """Interpolate both patches of one side at shift y (uniform grid, clamped) into
+    ``out[o]`` (2, 12) (an index, not a view: no reference counting in the step loop)."""
     i, w = _cell((y - y0) / step, patches.shape[0])
     for p in range(2):
         for f in range(_NF):
-            out[p, f] = patches[i, side, p, f] * (1.0 - w) + patches[i + 1, side, p, f] * w
+            out[o, p, f] = patches[i, side, p, f] * (1.0 - w) + patches[i + 1, side, p, f] * w
 
 
-@njit(cache=True)
-def _share_load(rows, q, normal):  # pragma: no cover - compiled
-    """Normal force of each patch [N] (normal (2,)) carrying the vertical wheel load q [N].
+@njit(cache=True, inline="always")
+def _share_load(rows, o, q, normal):  # pragma: no cover - compiled
+    """Normal force of each patch [N] (``normal[o, :2]``) carrying the vertical wheel load
+    q [N], for the patch rows ``rows[o]`` (2, 12), and its cube root (``normal[o, 2:]``,
+    Hertz's semi-axes scale with it: here it comes without another root).
 
     Vertical penetration d of the wheel below the table's rigid pose: each patch with
     ``d > gap`` carries ``N = ((d - gap) cos(delta) / d1)^1.5`` (Hertz), and
     ``sum N cos(delta) = q`` fixes d (Newton from above on a convex increasing function)."""
-    normal[0] = 0.0
-    normal[1] = 0.0
+    for p in range(4):
+        normal[o, p] = 0.0
     if q <= 0.0:
         return
-    best = 1e300
-    which = 0
-    for p in range(2):
-        c = rows[p, _COS]
-        d_single = rows[p, _GAP] + rows[p, _D1] * (q / c) ** (2.0 / 3.0) / c
-        if d_single < best:
-            best = d_single
-            which = p
+    # the patch with the smaller gap touches first; it bears alone if the other's gap exceeds
+    # its single-patch approach (one cube root, shared with the normal force's)
+    which = 0 if rows[o, 0, _GAP] <= rows[o, 1, _GAP] else 1
     other = 1 - which
-    if rows[other, _GAP] >= best:  # one patch bears alone
-        normal[which] = q / rows[which, _COS]
+    c = rows[o, which, _COS]
+    t = np.cbrt(q / c)
+    best = rows[o, which, _GAP] + rows[o, which, _D1] * t * t / c
+    if rows[o, other, _GAP] >= best:  # one patch bears alone
+        normal[o, which] = q / c
+        normal[o, 2 + which] = t
         return
     d = best
     for _ in range(30):
         f = -q
         df = 0.0
         for p in range(2):
-            e = d - rows[p, _GAP]
+            e = d - rows[o, p, _GAP]
             if e > 0.0:
-                c = rows[p, _COS]
-                k = c / rows[p, _D1]
+                c = rows[o, p, _COS]
+                k = c / rows[o, p, _D1]
                 base = k * e
                 root = math.sqrt(base)
                 f += base * root * c
@@ -612,15 +613,17 @@ def _share_load(rows, q, normal):  # pragma: no cover - compiled
         if abs(step) < 1e-12:
             break
     for p in range(2):
-        e = d - rows[p, _GAP]
+        e = d - rows[o, p, _GAP]
         if e > 0.0:
-            base = rows[p, _COS] / rows[p, _D1] * e
-            normal[p] = base * math.sqrt(base)
+            base = rows[o, p, _COS] / rows[o, p, _D1] * e
+            root = math.sqrt(base)
+            normal[o, p] = base * root
+            normal[o, 2 + p] = root  # (base^1.5)^(1/3)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, patches,
-                             rail_shift, creep, out, rows, normal):  # pragma: no cover - compiled
+                             rail_shift, creep, out, wi, rows, normal):  # pragma: no cover - compiled
     """Real-profile contact of one wheelset (numba): forces and per-wheel details.
 
     Parameters
@@ -631,13 +634,17 @@ def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, 
         :data:`PROFILE_PARAMS`.
     patches, rail_shift, creep : ndarray
         :class:`ProfileContact`.
-    out : ndarray (2, 8)
-        Per wheel: ``F_x`` creep [N], ``F_y`` creep (lateral, track plane) [N], lateral normal
+    out : ndarray (n, 2, 8)
+        ``out[wi]``, per wheel: ``F_x`` creep [N], ``F_y`` creep (lateral, track plane) [N], lateral normal
         force of the tread patch [N], of the flange patch [N], creepages ``xi``, ``eta`` of the
         more loaded patch [-], T-gamma (sum over patches) [N], normal force of the flange
         patch [N].
-    rows, normal : ndarray (2, 2, 12), (2, 2)
-        Scratch space (interpolated patch rows, normal forces [N] per side and patch).
+    wi : int
+        The wheelset's row of ``out`` (indices, not views, keep the step loop free of
+        reference counting).
+    rows, normal : ndarray (2, 2, 12), (2, 4)
+        Scratch space (interpolated patch rows; per side the patches' normal forces [N] and
+        their cube roots, :func:`_share_load`).
 
     Returns
     -------
@@ -662,11 +669,11 @@ def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, 
         # shift relative to the deflected rail: bilinear in (y_r, q) on the map's nodes
         i, w = _cell((y_r - map_y0) / step, n_y)
         j, wq = _cell(q / q_step, n_q)
-        rs = rail_shift[side]
-        y_c = y_r + ((rs[i, j] * (1.0 - w) + rs[i + 1, j] * w) * (1.0 - wq)
-                     + (rs[i, j + 1] * (1.0 - w) + rs[i + 1, j + 1] * w) * wq)
-        _patch_rows(patches, side, y_c, y0, step, rows[side])
-        _share_load(rows[side], q, normal[side])
+        y_c = y_r + ((rail_shift[side, i, j] * (1.0 - w) + rail_shift[side, i + 1, j] * w)
+                     * (1.0 - wq) + (rail_shift[side, i, j + 1] * (1.0 - w)
+                                     + rail_shift[side, i + 1, j + 1] * w) * wq)
+        _patch_rows(patches, side, y_c, y0, step, rows, side)
+        _share_load(rows, side, q, normal)
     # wheelset rotation from the mean rolling radius of the loaded patches
     r_sum = 0.0
     for side in range(2):
@@ -683,7 +690,7 @@ def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, 
     for side in range(2):
         s = 1.0 if side == 0 else -1.0
         for f in range(8):
-            out[side, f] = 0.0
+            out[wi, side, f] = 0.0
         n_max = -1.0
         for p in range(2):
             nn = normal[side, p]
@@ -696,7 +703,7 @@ def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, 
             fx = 0.0
             fs = 0.0
             if nn > 0.0:
-                n13 = nn ** (1.0 / 3.0)
+                n13 = normal[side, 2 + p]
                 a = rows[side, p, _A1] * n13
                 b = rows[side, p, _B1] * n13
                 ab = a * b
@@ -709,17 +716,17 @@ def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, 
                 fs = mu * nn * ny_
             lat_n = -s * nn * sd
             fy_creep = fs * cd
-            out[side, 0] += fx
-            out[side, 1] += fy_creep
-            out[side, 2 + p] = lat_n
-            out[side, 6] += abs(fx * xi) + abs(fs * eta)
+            out[wi, side, 0] += fx
+            out[wi, side, 1] += fy_creep
+            out[wi, side, 2 + p] = lat_n
+            out[wi, side, 6] += abs(fx * xi) + abs(fs * eta)
             if nn > n_max:
                 n_max = nn
-                out[side, 4] = xi
-                out[side, 5] = eta / cd
+                out[wi, side, 4] = xi
+                out[wi, side, 5] = eta / cd
             fy_total += fy_creep + lat_n
             mz_total += -arm * fx
-        out[side, 7] = normal[side, 1]
+        out[wi, side, 7] = normal[side, 1]
     return fy_total, mz_total
 
 
@@ -727,12 +734,12 @@ def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, 
 def _flange_push(patches, side, y_fine, q, y0, step, out):  # pragma: no cover - compiled
     """Lateral force [N] of the flange patch's normal force on its rail (outwards, >= 0) at
     the shifts y_fine and wheel load q."""
-    rows = np.empty((2, _NF))
-    nrm = np.empty(2)
+    rows = np.empty((1, 2, _NF))
+    nrm = np.empty((1, 4))
     for k in range(y_fine.shape[0]):
-        _patch_rows(patches, side, y_fine[k], y0, step, rows)
-        _share_load(rows, q, nrm)
-        out[k] = nrm[1] * rows[1, _SIN]
+        _patch_rows(patches, side, y_fine[k], y0, step, rows, 0)
+        _share_load(rows, 0, q, nrm)
+        out[k] = nrm[0, 1] * rows[0, 1, _SIN]
 
 
 @njit(cache=True)

@@ -478,10 +478,11 @@ def _bump_force(d, table_d, table_f, slope):
 
 
 @njit(cache=True, inline="always")
-def _wheel_loads(i, x, qin, Qx, qcols):  # pragma: no cover - compiled
-    """Left and right wheel loads of wheelset i [N]: static part plus the state's share."""
-    ql = qin[2 * i]
-    qr = qin[2 * i + 1]
+def _wheel_loads(i, x, k, qin, Qx, qcols):  # pragma: no cover - compiled
+    """Left and right wheel loads of wheelset i [N] at step k: static part plus the state's
+    share."""
+    ql = qin[k, 2 * i]
+    qr = qin[k, 2 * i + 1]
     for jj in range(qcols.shape[0]):
         j = qcols[jj]
         ql += Qx[2 * i, j] * x[j]
@@ -490,36 +491,38 @@ def _wheel_loads(i, x, qin, Qx, qcols):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _bump_forces(x, bsin, Jbs, bcols, bt, bf, bslope, g):  # pragma: no cover - compiled
-    """The two secondary lateral bump-stop forces into g[8], g[9]."""
-    for k in range(2):
-        d = bsin[k]
+def _bump_forces(x, k, bsin, Jbs, bcols, bt, bf, bslope, g):  # pragma: no cover - compiled
+    """The two secondary lateral bump-stop forces at step k into g[8], g[9]."""
+    for s in range(2):
+        d = bsin[k, s]
         for jj in range(bcols.shape[0]):
             j = bcols[jj]
-            d += Jbs[k, j] * x[j]
-        g[8 + k] = _bump_force(d, bt, bf, bslope)
+            d += Jbs[s, j] * x[j]
+        g[8 + s] = _bump_force(d, bt, bf, bslope)
 
 
-@njit(cache=True)
-def _nl_forces(x, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf, bslope, g,
+@njit(cache=True, inline="always")
+def _nl_forces(x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf, bslope, g,
                qcols, bcols):
-    """Nonlinear generalised forces g (10,) at state x (52,), writing into g."""
+    """Nonlinear generalised forces g (10,) at state x (52,) and the inputs' row k, writing
+    into g (inputs indexed, not sliced: no array views in the step loop)."""
     v, f11, f22, lam, r0, b0, mu, clear, kf, cf, blend = (cp[0], cp[1], cp[2], cp[3], cp[4],
                                                          cp[5], cp[6], cp[7], cp[8], cp[9],
                                                          cp[10])
     for i in range(4):
-        ql, qr = _wheel_loads(i, x, qin, Qx, qcols)
-        res = wheelset_contact(x[iy[i]] - yt[i], x[ivy[i]] - vyt[i], x[ip[i]], x[ivp[i]], kap[i],
+        ql, qr = _wheel_loads(i, x, k, qin, Qx, qcols)
+        res = wheelset_contact(x[iy[i]] - yt[k, i], x[ivy[i]] - vyt[k, i], x[ip[i]], x[ivp[i]],
+                               kap[k, i],
                                ql, qr, v, f11, f22, lam, r0, b0, mu, clear, kf, cf, blend)
         fxl, fxr, fyl, fyr, fxl_lin, fy_lin, fl_l, fl_r = (res[3], res[4], res[5], res[6],
                                                            res[7], res[8], res[9], res[10])
         g[i] = (fyl - fy_lin) + (fyr - fy_lin) + fl_l + fl_r
         g[4 + i] = -b0 * (fxl - fxl_lin) + b0 * (fxr + fxl_lin)
-    _bump_forces(x, bsin, Jbs, bcols, bt, bf, bslope, g)
+    _bump_forces(x, k, bsin, Jbs, bcols, bt, bf, bslope, g)
 
 
-@njit(cache=True)
-def _nl_forces_profile(x, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cpp, patches,
+@njit(cache=True, inline="always")
+def _nl_forces_profile(x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cpp, patches,
                        rail_shift, creep, bt, bf, bslope, g, qcols, bcols, det, rows, normal):
     """As :func:`_nl_forces` with the real-profile contact
     (:func:`damperml.sim.contact.profile_wheelset_contact`): g is the profile contact's lateral
@@ -528,27 +531,28 @@ def _nl_forces_profile(x, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp
     ``det`` (4, 2, 8) receives the per-wheel details."""
     v, f11, f22, lam, r0, b0, k_gy = cpp[0], cpp[1], cpp[2], cpp[3], cpp[4], cpp[5], cpp[8]
     for i in range(4):
-        ql, qr = _wheel_loads(i, x, qin, Qx, qcols)
-        y_r = x[iy[i]] - yt[i]
-        vy_r = x[ivy[i]] - vyt[i]
+        ql, qr = _wheel_loads(i, x, k, qin, Qx, qcols)
+        y_r = x[iy[i]] - yt[k, i]
+        vy_r = x[ivy[i]] - vyt[k, i]
         psi = x[ip[i]]
         dpsi = x[ivp[i]]
-        fy, mz = profile_wheelset_contact(y_r, vy_r, psi, dpsi, kap[i], ql, qr, cpp, patches,
-                                          rail_shift, creep, det[i], rows, normal)
+        fy, mz = profile_wheelset_contact(y_r, vy_r, psi, dpsi, kap[k, i], ql, qr, cpp, patches,
+                                          rail_shift, creep, det, i, rows, normal)
         g[i] = fy + 2.0 * f22 * (vy_r / v - psi) + k_gy * y_r
-        g[4 + i] = mz + 2.0 * f11 * b0 * (lam * y_r / r0 + b0 * (dpsi / v + kap[i]))
-    _bump_forces(x, bsin, Jbs, bcols, bt, bf, bslope, g)
+        g[4 + i] = mz + 2.0 * f11 * b0 * (lam * y_r / r0 + b0 * (dpsi / v + kap[k, i]))
+    _bump_forces(x, k, bsin, Jbs, bcols, bt, bf, bslope, g)
 
 
-@njit(cache=True)
-def _nl_eval(mode, x, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf, bslope,
-             g, qcols, bcols, patches, rail_shift, creep, det, rows, normal):
-    """Nonlinear forces of either contact model (mode 0: linear, 1: profile)."""
+@njit(cache=True, inline="always")
+def _nl_eval(mode, x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf,
+             bslope, g, qcols, bcols, patches, rail_shift, creep, det, rows, normal):
+    """Nonlinear forces of either contact model (mode 0: linear, 1: profile) at the inputs'
+    row k."""
     if mode == 0:
-        _nl_forces(x, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf, bslope, g,
-                   qcols, bcols)
+        _nl_forces(x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf, bslope,
+                   g, qcols, bcols)
     else:
-        _nl_forces_profile(x, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, patches,
+        _nl_forces_profile(x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, patches,
                            rail_shift, creep, bt, bf, bslope, g, qcols, bcols, det, rows, normal)
 
 
@@ -568,7 +572,7 @@ def _integrate_chunk(X, Phi, P0G, P1G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, 
     xp = np.zeros(n)
     det = np.zeros((4, 2, 8))
     rows = np.zeros((2, 2, 12))
-    normal = np.zeros((2, 2))
+    normal = np.zeros((2, 4))
     k_out = 0
     for b in range(nb):
         k_out = 0
@@ -581,28 +585,32 @@ def _integrate_chunk(X, Phi, P0G, P1G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, 
         qb = qin[b]
         cpb = cp[b]
         for k in range(nsteps):
-            _nl_eval(mode, x, yt[k], vyt[k], kap[k], qb[k], bsin[k], qxb, Jbs, iy, ivy, ip,
-                     ivp, cpb, bt, bf, bslope, g0, qcols, bcols, patches, rail_shift, creep, det,
-                     rows, normal)
+            _nl_eval(mode, x, k, yt, vyt, kap, qb, bsin, qxb, Jbs, iy, ivy, ip, ivp, cpb, bt, bf,
+                     bslope, g0, qcols, bcols, patches, rail_shift, creep, det, rows, normal)
+            # column form (axpy over the rows): vectorises; phi, p0g are transposed
             for r in range(n):
-                acc = rb[k, r]
-                for c in range(n):
-                    acc += phi[r, c] * x[c]
-                for c in range(ng):
-                    acc += p0g[r, c] * g0[c]
-                xp[r] = acc
-            _nl_eval(mode, xp, yt[k + 1], vyt[k + 1], kap[k + 1], qb[k + 1], bsin[k + 1], qxb,
-                     Jbs, iy, ivy, ip, ivp, cpb, bt, bf, bslope, g1, qcols, bcols, patches,
-                     rail_shift, creep, det, rows, normal)
+                xp[r] = rb[k, r]
+            for c in range(n):
+                xc = x[c]
+                for r in range(n):
+                    xp[r] += phi[c, r] * xc
+            for c in range(ng):
+                gc = g0[c]
+                for r in range(n):
+                    xp[r] += p0g[c, r] * gc
+            _nl_eval(mode, xp, k + 1, yt, vyt, kap, qb, bsin, qxb, Jbs, iy, ivy, ip, ivp, cpb, bt,
+                     bf, bslope, g1, qcols, bcols, patches, rail_shift, creep, det, rows, normal)
             for c in range(ng):
                 g1[c] -= g0[c]
             for r in range(n):
-                acc = xp[r]
-                for c in range(ng):
-                    acc += p1g[r, c] * g1[c]
-                x[r] = acc
+                x[r] = xp[r]
+            for c in range(ng):
+                gc = g1[c]
+                for r in range(n):
+                    x[r] += p1g[c, r] * gc
             if (k + 1) % n_sub == 0:
-                out_X[b, k_out] = x
+                for r in range(n):
+                    out_X[b, k_out, r] = x[r]
                 k_out += 1
         X[b] = x
     return k_out
@@ -812,9 +820,9 @@ def _stack_matrices(models: Sequence[CoachModel], grid: _BatchGrid) -> _BatchMat
     mode, patches, rail_shift, creep = _profile_arrays(models[0])
     return _BatchMatrices(
         discs=discs,
-        Phi=np.ascontiguousarray(np.stack([d.Phi for d in discs])),
-        P0G=np.ascontiguousarray(np.stack([d.P0G for d in discs])),
-        P1G=np.ascontiguousarray(np.stack([d.P1G for d in discs])),
+        Phi=np.ascontiguousarray(np.stack([d.Phi.T for d in discs])),
+        P0G=np.ascontiguousarray(np.stack([d.P0G.T for d in discs])),
+        P1G=np.ascontiguousarray(np.stack([d.P1G.T for d in discs])),
         B_stack=B_stack,
         b_used=np.any(B_stack != 0.0, axis=1),
         Q0=Q0, Qx_list=Qx_list, Qw_list=Qw_list, Qx_all=Qx_all,
@@ -1110,11 +1118,11 @@ def nonlinear_forces(m: CoachModel, X: np.ndarray, W: np.ndarray, cp: np.ndarray
 def _nl_rows(X, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf, bslope, out,
              qcols, bcols, mode, patches, rail_shift, creep, det_out):
     rows = np.zeros((2, 2, 12))
-    normal = np.zeros((2, 2))
+    normal = np.zeros((2, 4))
     for k in range(X.shape[0]):
-        _nl_eval(mode, X[k], yt[k], vyt[k], kap[k], qin[k], bsin[k], Qx, Jbs, iy, ivy, ip, ivp,
-                 cp, bt, bf, bslope, out[k], qcols, bcols, patches, rail_shift, creep,
-                 det_out[k], rows, normal)
+        _nl_eval(mode, X[k], k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf,
+                 bslope, out[k], qcols, bcols, patches, rail_shift, creep, det_out[k], rows,
+                 normal)
 
 
 def simulate(
@@ -1209,7 +1217,7 @@ def _relax(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.ndarray, x0: 
     R = np.ascontiguousarray(np.broadcast_to((disc.Bd0 + disc.Bd1) @ wf, (1, n, N_STATE)))
     rows = lambda v: np.ascontiguousarray(np.broadcast_to(v, (n + 1, len(v))))
     out = np.zeros((1, 1, N_STATE))
-    _integrate_chunk(X, disc.Phi[None], disc.P0G[None], disc.P1G[None], R, rows(wf[it]),
+    _integrate_chunk(X, disc.Phi.T[None].copy(), disc.P0G.T[None].copy(), disc.P1G.T[None].copy(), R, rows(wf[it]),
                      rows(np.zeros(4)), rows(wf[ik]),
                      np.ascontiguousarray(rows(q0 + qw @ wf)[None]),
                      rows(wf[:N_INPUT] @ m.bump_rows[:, N_DOF:].T), np.ascontiguousarray(qx[None]),
