@@ -6,8 +6,8 @@ profiles), so the shared machine's load affects both alike:
 
 * wall time and peak memory (process peak RSS) of the default dataset: Sc1-Sc8 at 100 and
   160 km/h over the whole 7725 m Zmigrod track, one irregularity realisation;
-* the share of a step spent in the nonlinear forces (wheel loads, contact, bump stops), timed
-  alone on the states of a run, against the whole step;
+* the share of a step spent in the contact law, timed alone in a compiled loop like the step
+  loop's on the wheelset inputs of a run, against the whole step;
 * speed-up over ``scipy.integrate.solve_ivp`` (Radau) on the same equations and segment (a
   curve with flange contact and a faulty damper), with the accuracy of both against a tight
   Radau solution, so the comparison is at (at least) equal accuracy;
@@ -32,8 +32,10 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from numba import njit
 
 from damperml.scenarios import scenarios_from_config
+from damperml.sim.contact import profile_wheelset_contact, wheelset_contact
 from damperml.sim.irregularity import TrackIrregularities
 from damperml.sim.simulation import (
     input_grid_m,
@@ -94,49 +96,69 @@ def _dataset(model, vehicle: str, track, irr, names, fracs) -> dict:
             "load_average_after": os.getloadavg()}
 
 
+@njit(fastmath=True)
+def _contact_loop(mode, inp, cp, patches, rail_shift, creep, out):  # pragma: no cover
+    """The contact law alone, wheelset by wheelset over recorded inputs, compiled as the step
+    loop is (fastmath, the law inlined): ``inp`` (n, 4, 7) = y_r, vy_r, psi, dpsi, kappa, Q_L,
+    Q_R per wheelset; out (n, 4) receives a force so that nothing is optimised away."""
+    rows = np.zeros((2, 2, 12))
+    normal = np.zeros((2, 4))
+    det = np.zeros((4, 2, 8))
+    for k in range(inp.shape[0]):
+        for i in range(4):
+            if mode == 0:
+                res = wheelset_contact(inp[k, i, 0], inp[k, i, 1], inp[k, i, 2], inp[k, i, 3],
+                                       inp[k, i, 4], inp[k, i, 5], inp[k, i, 6], cp[0], cp[1],
+                                       cp[2], cp[3], cp[4], cp[5], cp[6], cp[7], cp[8], cp[9],
+                                       cp[10])
+                out[k, i] = res[5] + res[6] + res[9] + res[10]
+            else:
+                fy, _ = profile_wheelset_contact(inp[k, i, 0], inp[k, i, 1], inp[k, i, 2],
+                                                 inp[k, i, 3], inp[k, i, 4], inp[k, i, 5],
+                                                 inp[k, i, 6], cp, patches, rail_shift, creep,
+                                                 det, i, rows, normal)
+                out[k, i] = fy
+
+
 def _force_share(model, track, irr, cpu_us_per_member_step: float) -> dict:
-    """Time the compiled nonlinear-force evaluation alone (two per step: predictor and
-    corrector) on the states and inputs of a 1000 m run, against the dataset's whole step; both
-    in CPU time (the machine is shared: wall time includes other jobs' turns)."""
+    """Time the contact law alone (two evaluations per step: predictor and corrector, four
+    wheelsets each) on the wheelset inputs of a 500 m run at 160 km/h recorded at the
+    integrator's own step (1600 Hz), against the dataset's whole step; CPU time."""
     from damperml.sim import simulation as sim
     from damperml.sim.vehicle import INPUT_NAMES, N_INPUT
 
     v = 160.0 / 3.6
-    run = simulate(model, track, irr, 160.0, keep_states=True, s_start_m=1000.0,
-                   s_end_m=2000.0)
-    W = sim.InputProfile(model, track, irr, v, 1000.0, 2000.0)(run.distance_m)[0]
-    X = np.ascontiguousarray(run.states)
-    cp = sim._contact_params(model, v)
-    q0, qx, qw = model.wheel_load_matrices()
+    seg = {"s_start_m": 1000.0, "s_end_m": 1500.0}
+    run = simulate(model, track, irr, 160.0, keep_states=True, fs_hz=1600.0, substeps=1, **seg)
+    W = sim.InputProfile(model, track, irr, v, seg["s_start_m"], seg["s_end_m"])(run.distance_m)[0]
+    X = run.states
     iy, ivy, ip, ivp = sim._index_arrays()
     it = [INPUT_NAMES.index(f"ws{i}_track_y") for i in range(1, 5)]
     ik = [INPUT_NAMES.index(f"ws{i}_curvature") for i in range(1, 5)]
-    jbs = np.zeros((2, sim.N_STATE))
-    jbs[:, :sim.N_DOF] = model.bump_rows[:, :sim.N_DOF]
-    args = (X, np.ascontiguousarray(W[:, it]),
-            np.ascontiguousarray(W[:, [N_INPUT + j for j in it]]), np.ascontiguousarray(W[:, ik]),
-            np.ascontiguousarray(q0 + W @ qw.T),
-            np.ascontiguousarray(W[:, :N_INPUT] @ model.bump_rows[:, sim.N_DOF:].T),
-            np.ascontiguousarray(qx), jbs, iy, ivy, ip, ivp, cp, model.bump_table_m,
-            model.bump_table_N,
-            float((model.bump_table_N[-1] - model.bump_table_N[-2])
-                  / (model.bump_table_m[-1] - model.bump_table_m[-2])),
-            np.zeros((X.shape[0], 10)),
-            *sim._nonzero_columns(qx[None], model.bump_rows[:, :sim.N_DOF]),
-            *sim._profile_arrays(model), np.zeros((X.shape[0], 4, 2, 8)))
+    q0, qx, qw = model.wheel_load_matrices()
+    q = q0 + X @ qx.T + W @ qw.T
+    inp = np.stack([X[:, iy] - W[:, it], X[:, ivy] - W[:, [N_INPUT + j for j in it]], X[:, ip],
+                    X[:, ivp], W[:, ik], q[:, 0::2], q[:, 1::2]], axis=2)
+    inp = np.ascontiguousarray(inp)
+    mode, patches, rail_shift, creep = sim._profile_arrays(model)
+    cp = sim._contact_params(model, v)
+    out = np.zeros((inp.shape[0], 4))
+    _contact_loop(mode, inp[:10], cp, patches, rail_shift, creep, out[:10])  # compile
     best = np.inf
     for _ in range(5):
         c1 = time.process_time()
-        sim._nl_rows(*args)
+        _contact_loop(mode, inp, cp, patches, rail_shift, creep, out)
         best = min(best, time.process_time() - c1)
-    per_eval_us = 1e6 * best / X.shape[0]
-    return {"cpu_us_per_evaluation": per_eval_us, "evaluations_per_step": 2,
+    per_wheelset_ns = 1e9 * best / (4 * inp.shape[0])
+    per_step_us = 8 * per_wheelset_ns / 1e3
+    return {"cpu_ns_per_wheelset_evaluation": per_wheelset_ns,
+            "evaluations_per_step": 8, "cpu_us_per_step_in_contact": per_step_us,
             "cpu_us_per_member_step": cpu_us_per_member_step,
-            "share_of_step": 2 * per_eval_us / cpu_us_per_member_step,
-            "note": "compiled _nl_rows (wheel loads, contact, bump stops) on 36 k states of a "
-                    "160 km/h run, best of 5, CPU time, row by row outside the fused step loop "
-                    "(no fastmath, no inlining): an upper bound of the evaluation's cost; the "
-                    "step: the dataset's CPU time per run and step (everything)"}
+            "share_of_step": per_step_us / cpu_us_per_member_step,
+            "note": "the contact law alone (no wheel loads, bump stops or propagation) in a "
+                    "compiled fastmath loop like the step loop's, on the wheelset inputs of a "
+                    "160 km/h run at the integrator's step, best of 5, CPU time; the step: the "
+                    "dataset's CPU time per run and integrator step (everything)"}
 
 
 def _speedup(model, track, irr, quick: bool, label: str) -> dict:
@@ -218,10 +240,10 @@ def main() -> dict:
               f"step; peak RSS {d['peak_rss_MB']:.0f} MB")
         res["nonlinear_forces"] = f = _force_share(model, track, irr,
                                                    d["cpu_us_per_member_step"])
-        print(f"[{contact_model}] nonlinear forces (wheel loads + contact + bump stops), alone: "
-              f"{f['cpu_us_per_evaluation']:.2f} us CPU per evaluation, two per step: "
+        print(f"[{contact_model}] contact law alone: {f['cpu_ns_per_wheelset_evaluation']:.0f} "
+              f"ns CPU per wheelset, 8 per step: {f['cpu_us_per_step_in_contact']:.2f} us, "
               f"{100 * f['share_of_step']:.0f} % of a step's {d['cpu_us_per_member_step']:.2f} "
-              "us CPU")
+              "us CPU (everything)")
         # 2. speed-up over solve_ivp -----------------------------------------------------------
         res["speedup"] = _speedup(model, track, irr, args.quick, contact_model)
         out[contact_model] = res
