@@ -564,7 +564,8 @@ def kernel_rows(patches: np.ndarray) -> np.ndarray:
 @njit(cache=True, inline="always")
 def _patch_rows(patches, side, y, y0, step, out, o):  # pragma: no cover - compiled
     """Interpolate both patches of one side at shift y (uniform grid, clamped) into
-    ``out[o]`` (2, 12) (an index, not a view: no reference counting in the step loop)."""
+    ``out[o]`` (2, 12) (an index rather than a view: fewer reference-count updates in the
+    step loop)."""
     i, w = _cell((y - y0) / step, patches.shape[0])
     for p in range(2):
         for f in range(_NF):
@@ -635,13 +636,13 @@ def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, 
     patches, rail_shift, creep : ndarray
         :class:`ProfileContact`.
     out : ndarray (n, 2, 8)
-        ``out[wi]``, per wheel: ``F_x`` creep [N], ``F_y`` creep (lateral, track plane) [N], lateral normal
-        force of the tread patch [N], of the flange patch [N], creepages ``xi``, ``eta`` of the
-        more loaded patch [-], T-gamma (sum over patches) [N], normal force of the flange
-        patch [N].
+        ``out[wi]``, per wheel: ``F_x`` creep [N], ``F_y`` creep (lateral, track plane) [N],
+        lateral normal force of the tread patch [N], of the flange patch [N], creepages
+        ``xi``, ``eta`` of the more loaded patch [-], T-gamma (sum over patches) [N], normal
+        force of the flange patch [N].
     wi : int
-        The wheelset's row of ``out`` (indices, not views, keep the step loop free of
-        reference counting).
+        The wheelset's row of ``out`` (an index rather than a view, as every array argument
+        of the step loop's functions).
     rows, normal : ndarray (2, 2, 12), (2, 4)
         Scratch space (interpolated patch rows; per side the patches' normal forces [N] and
         their cube roots, :func:`_share_load`).

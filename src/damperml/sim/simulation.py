@@ -402,6 +402,14 @@ def _discrete_system(lin: LinearSystem, h: float) -> _Discrete:
     return _Discrete(lin, Phi, (P0 - P1h) @ lin.B, P1h @ lin.B, P0 @ lin.G, P1h @ lin.G)
 
 
+def _kernel_propagators(discs: Sequence[_Discrete]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Phi, P0G, P1G of every member stacked and transposed, (nb, 52, 52), (nb, 10, 52) x 2:
+    the step loop propagates column by column (axpy over the rows vectorises; the rows' dot
+    products did not)."""
+    return tuple(np.ascontiguousarray(np.stack([getattr(d, name).T for d in discs]))
+                 for name in ("Phi", "P0G", "P1G"))
+
+
 # -- critical speed ------------------------------------------------------------------------
 
 
@@ -561,6 +569,9 @@ def _integrate_chunk(X, Phi, P0G, P1G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, 
                      cp, bt, bf, bslope, n_sub, out_X, qcols, bcols, mode, patches, rail_shift,
                      creep):
     """Advance the batch X (nb, 52) over R.shape[1] steps; store every n_sub-th state.
+
+    ``Phi``, ``P0G``, ``P1G``: every member's propagators, transposed
+    (:func:`_kernel_propagators`).
 
     ``mode`` 0: linear contact (``cp`` rows of :func:`_contact_params`); 1: real-profile
     contact (``cp`` rows of :func:`damperml.sim.contact.profile_params`, with its tables)."""
@@ -778,9 +789,9 @@ class _BatchMatrices:
     """Every batch member's discrete system and contact data, stacked for the kernel."""
 
     discs: list[_Discrete]
-    Phi: np.ndarray      # (nb, 52, 52)
-    P0G: np.ndarray      # (nb, 52, 10)
-    P1G: np.ndarray      # (nb, 52, 10)
+    Phi: np.ndarray      # (nb, 52, 52), transposed (_kernel_propagators)
+    P0G: np.ndarray      # (nb, 10, 52), transposed
+    P1G: np.ndarray      # (nb, 10, 52), transposed
     B_stack: np.ndarray  # (176, nb * 52): input response of [w_n, w_n+1]
     b_used: np.ndarray   # (176,) inputs some member responds to
     Q0: tuple            # static wheel load per member [N]
@@ -818,11 +829,12 @@ def _stack_matrices(models: Sequence[CoachModel], grid: _BatchGrid) -> _BatchMat
     if len(modes) != 1:
         raise ValueError(f"a batch needs one contact model; got {sorted(modes)}")
     mode, patches, rail_shift, creep = _profile_arrays(models[0])
+    Phi_t, P0G_t, P1G_t = _kernel_propagators(discs)
     return _BatchMatrices(
         discs=discs,
-        Phi=np.ascontiguousarray(np.stack([d.Phi.T for d in discs])),
-        P0G=np.ascontiguousarray(np.stack([d.P0G.T for d in discs])),
-        P1G=np.ascontiguousarray(np.stack([d.P1G.T for d in discs])),
+        Phi=Phi_t,
+        P0G=P0G_t,
+        P1G=P1G_t,
         B_stack=B_stack,
         b_used=np.any(B_stack != 0.0, axis=1),
         Q0=Q0, Qx_list=Qx_list, Qw_list=Qw_list, Qx_all=Qx_all,
@@ -1217,8 +1229,8 @@ def _relax(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.ndarray, x0: 
     R = np.ascontiguousarray(np.broadcast_to((disc.Bd0 + disc.Bd1) @ wf, (1, n, N_STATE)))
     rows = lambda v: np.ascontiguousarray(np.broadcast_to(v, (n + 1, len(v))))
     out = np.zeros((1, 1, N_STATE))
-    _integrate_chunk(X, disc.Phi.T[None].copy(), disc.P0G.T[None].copy(), disc.P1G.T[None].copy(), R, rows(wf[it]),
-                     rows(np.zeros(4)), rows(wf[ik]),
+    _integrate_chunk(X, *_kernel_propagators([disc]), R, rows(wf[it]), rows(np.zeros(4)),
+                     rows(wf[ik]),
                      np.ascontiguousarray(rows(q0 + qw @ wf)[None]),
                      rows(wf[:N_INPUT] @ m.bump_rows[:, N_DOF:].T), np.ascontiguousarray(qx[None]),
                      jbs, iy, ivy, ip, ivp, np.ascontiguousarray(cp[None]), bt, bf,
