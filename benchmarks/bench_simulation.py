@@ -120,12 +120,12 @@ def _contact_loop(mode, inp, cp, patches, rail_shift, creep, out):  # pragma: no
                 out[k, i] = fy
 
 
-def _force_share(model, track, irr, cpu_us_per_member_step: float) -> dict:
+def _contact_law_share(model, track, irr, cpu_us_per_member_step: float) -> dict:
     """Time the contact law alone (two evaluations per step: predictor and corrector, four
     wheelsets each) on the wheelset inputs of a 500 m run at 160 km/h recorded at the
     integrator's own step (1600 Hz), against the dataset's whole step; CPU time."""
     from damperml.sim import simulation as sim
-    from damperml.sim.vehicle import INPUT_NAMES, N_INPUT
+    from damperml.sim.vehicle import N_INPUT
 
     v = 160.0 / 3.6
     seg = {"s_start_m": 1000.0, "s_end_m": 1500.0}
@@ -133,8 +133,7 @@ def _force_share(model, track, irr, cpu_us_per_member_step: float) -> dict:
     W = sim.InputProfile(model, track, irr, v, seg["s_start_m"], seg["s_end_m"])(run.distance_m)[0]
     X = run.states
     iy, ivy, ip, ivp = sim._index_arrays()
-    it = [INPUT_NAMES.index(f"ws{i}_track_y") for i in range(1, 5)]
-    ik = [INPUT_NAMES.index(f"ws{i}_curvature") for i in range(1, 5)]
+    it, ik = sim._TRACK_Y_INPUTS, sim._CURVATURE_INPUTS
     q0, qx, qw = model.wheel_load_matrices()
     q = q0 + X @ qx.T + W @ qw.T
     inp = np.stack([X[:, iy] - W[:, it], X[:, ivy] - W[:, [N_INPUT + j for j in it]], X[:, ip],
@@ -238,8 +237,8 @@ def main() -> dict:
               f"({d['cpu_s']:.1f} s CPU) in one process, {d['wall_s_two_processes']:.1f} s on "
               f"two processes (target 10 s); {d['us_per_member_step']:.2f} us per run and "
               f"step; peak RSS {d['peak_rss_MB']:.0f} MB")
-        res["nonlinear_forces"] = f = _force_share(model, track, irr,
-                                                   d["cpu_us_per_member_step"])
+        res["contact_law"] = f = _contact_law_share(model, track, irr,
+                                                    d["cpu_us_per_member_step"])
         print(f"[{contact_model}] contact law alone: {f['cpu_ns_per_wheelset_evaluation']:.0f} "
               f"ns CPU per wheelset, 8 per step: {f['cpu_us_per_step_in_contact']:.2f} us, "
               f"{100 * f['share_of_step']:.0f} % of a step's {d['cpu_us_per_member_step']:.2f} "

@@ -58,7 +58,7 @@ HEADLINES: dict[str, list[tuple[str, Getter, str]]] = {
          lambda d: min(e["speedup"] for e in d["speedup"]["equal_accuracy"]), "x"),
         ("  target", "speedup.target_speedup", "x"),
         ("wall time per km of track (8 runs, 160 km/h)", "scaling_length.fit_s_per_km", "s/km"),
-        ("share of a step in the contact (linear)", "linear.nonlinear_forces.share_of_step", ""),
+        ("share of a step in the contact (linear)", "linear.contact_law.share_of_step", ""),
         ("profile contact: default dataset, one process", "profile.default_dataset.wall_s", "s"),
         ("profile contact: same, two processes", "profile.default_dataset.wall_s_two_processes",
          "s"),
@@ -66,7 +66,7 @@ HEADLINES: dict[str, list[tuple[str, Getter, str]]] = {
         ("profile contact: speed-up over solve_ivp at equal accuracy, lowest",
          lambda d: min(e["speedup"] for e in d["profile"]["speedup"]["equal_accuracy"]), "x"),
         ("  target", "profile.speedup.target_speedup", "x"),
-        ("share of a step in the contact (profile)", "profile.nonlinear_forces.share_of_step", ""),
+        ("share of a step in the contact (profile)", "profile.contact_law.share_of_step", ""),
     ],
     "bench_detect": [
         ("Kalman-filter bank per run, section 5 (study campaign)", "current_mean_s_per_run", "s"),
