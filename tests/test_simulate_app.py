@@ -101,6 +101,25 @@ def test_runs_are_written_skipped_when_unchanged_and_resumed(tmp_path):
     assert not [f for f in os.listdir(paths[0].parent) if not f.endswith(".npz")]  # no temp files
 
 
+def test_integrator_is_in_the_hash_and_the_meta_except_etd2s_old_hashes(tmp_path, monkeypatch):
+    """The study's default is etd3 at 4 substeps; the extended family (whose 60 GB of runs were
+    simulated before etd3 existed) pins etd2 at 8, and an etd2 run is hashed from the inputs it
+    had then: without an ``integrator`` key. The run file records the scheme either way."""
+    hashed = []
+    real_hash = simulate_app.run_input_hash
+    monkeypatch.setattr(simulate_app, "run_input_hash", lambda d: hashed.append(d) or real_hash(d))
+    study = plan_runs(compose_config(root=tmp_path))[0][0]
+    assert (hashed[0]["substeps"], hashed[0]["integrator"]) == (4, "etd3")
+    hashed.clear()
+    plan_runs(compose_config("experiment=diagnosis", root=tmp_path))
+    assert hashed[0]["substeps"] == 8 and "integrator" not in hashed[0]
+    hashed.clear()
+    etd2 = plan_runs(compose_config("simulate.integrator=etd2", root=tmp_path))[0][0]
+    assert "integrator" not in hashed[0] and etd2.input_hash != study.input_hash
+    rec = read_run(simulate_campaign(_cfg(tmp_path, "simulate.scenarios=[Sc1]"))[0])
+    assert (rec.meta["integrator"], rec.meta["substeps"]) == ("etd3", 4)
+
+
 def test_runs_without_contact_outputs_hold_the_same_accelerations(tmp_path):
     """contact_outputs=false drops the per-wheel forces, not a bit of the accelerations; a
     campaign that later asks for them is told how to get them."""
@@ -129,6 +148,39 @@ def test_runs_without_contact_outputs_hold_the_same_accelerations(tmp_path):
         plan_runs(_cfg(tmp_path, "simulate.contact_outputs=no"))
 
 
+def test_noisy_runs_resumed_or_split_get_the_noise_of_the_whole_batch(tmp_path):
+    """Sensor noise per run from its place in the planned batch: a resumed batch (only the
+    second run missing) and a batch split over two workers write the files of the
+    uninterrupted batch, bit for bit; the noise is the batch stream's, drawn in member order
+    (as every campaign before), and has the asked-for level."""
+    noisy = ("simulate.sensor_noise={std_ms2: 0.05}", "simulate.scenarios=[Sc1,Sc4,Sc6]")
+    whole = simulate_campaign(_cfg(tmp_path / "a", *noisy))
+    acc = [read_run(p).acc for p in whole]
+    whole[1].unlink()
+    simulate_campaign(_cfg(tmp_path / "a", *noisy))
+    assert np.array_equal(read_run(whole[1]).acc, acc[1])
+    split = simulate_campaign(_cfg(tmp_path / "b", *noisy, "simulate.n_jobs=2"))
+    assert all(np.array_equal(read_run(p).acc, a) for p, a in zip(split, acc))
+    clean = simulate_campaign(_cfg(tmp_path / "c", "simulate.scenarios=[Sc1,Sc4,Sc6]"))
+    gen = np.random.default_rng([0, 1000, 0x401])
+    for p, a in zip(clean, acc):
+        noise = a - read_run(p).acc
+        np.testing.assert_allclose(noise, gen.normal(0.0, 0.05, a.shape), atol=1e-12)
+        assert abs(noise.std() / 0.05 - 1) < 0.02
+
+
+def test_worker_tasks_split_few_batches_and_put_the_longest_first(tmp_path):
+    """2 batches (100, 160 km/h) on 2 workers: 4 tasks of 4 runs, 100 km/h first; every run
+    once. Many batches stay whole, ordered by runs / speed."""
+    batches = plan_runs(compose_config(root=tmp_path))
+    tasks = simulate_app.worker_tasks(batches, 2)
+    assert [(len(t), t[0].speed_kmh) for t in tasks] == [(4, 100.0)] * 2 + [(4, 160.0)] * 2
+    assert sorted(s.run_id for t in tasks for s in t) == sorted(s.run_id for b in batches for s in b)
+    assert simulate_app.worker_tasks(batches, 1) == batches
+    many = batches * 3
+    assert [t[0].speed_kmh for t in simulate_app.worker_tasks(many, 2)] == [100.0] * 3 + [160.0] * 3
+
+
 def test_changed_inputs_are_an_error_unless_overwrite(tmp_path):
     simulate_campaign(_cfg(tmp_path, "simulate.scenarios=[Sc1]"))
     changed = _cfg(tmp_path, "simulate.scenarios=[Sc1]", "simulate.fs_hz=250")
@@ -151,6 +203,7 @@ def test_changed_inputs_are_an_error_unless_overwrite(tmp_path):
         ("simulate.scenarios=[]", "simulate.scenarios is empty"),
         ("simulate.fs_hz=10", (r"simulate.fs_hz = 10 Hz gives a Nyquist frequency of 5 Hz, "
                                r"not above the feature band's top 20.02 Hz")),
+        ("simulate.integrator=rk4", r"simulate.integrator = 'rk4'; expected one of \('etd2', 'etd3'\)"),
     ],
 )
 def test_bad_config_names_the_parameter(tmp_path, override, message):

@@ -9,7 +9,9 @@ from damperml.sim.irregularity import TrackIrregularities
 from damperml.sim.simulation import (
     INPUT_ERROR_LIMIT,
     InputProfile,
+    discretise,
     input_grid_m,
+    nonlinear_forces,
     reference_solve_ivp,
     simulate,
     simulate_batch,
@@ -134,6 +136,22 @@ def test_integrator_matches_solve_ivp_radau_in_flange_contact(coach, zmigrod):
             assert abs(r.acc[:, lat].mean() - ((160 / 3.6) ** 2 / 600 - G * 0.15 / 1.5)) < 0.5
     assert errs[0] < 0.01, errs
     assert errs[1] < errs[0] / 3, errs
+    _check_etd3(coach, zmigrod, irr, fr, kw, x_ref, rng_, errs[0])
+
+
+def _check_etd3(model, layout, irr, fr, kw, x_ref, rng_, err_etd2_8):
+    """etd3 on the same reference: at 4 substeps more accurate than etd2 at 8, at 8 more than
+    5x more accurate (measured 6.8x linear, 9.7x profile), and faster than second order from 4
+    to 8 substeps (4.9x and 7.1x measured; etd2's is 3.7-3.8x: the inputs' first-order hold,
+    second order, is what keeps it from 8x)."""
+    errs = []
+    for sub in (4, 8):
+        r = simulate(model, layout, irr, 160.0, fr, substeps=sub, keep_states=True,
+                     integrator="etd3", **kw)
+        assert r.meta["integrator"] == "etd3"
+        errs.append((np.abs(r.states - x_ref).max(axis=0) / rng_).max())
+    assert errs[0] < err_etd2_8 and errs[1] < err_etd2_8 / 5, (errs, err_etd2_8)
+    assert errs[0] / errs[1] > 4.5, errs
 
 
 def test_batch_equals_single_runs_and_faults_matter(coach, zmigrod):
@@ -185,9 +203,54 @@ def test_bad_inputs_raise(coach, zmigrod):
         simulate(coach, track, None, 100.0, s_end_m=10, fs_hz=0)
     with pytest.raises(ValueError, match="non-finite"):
         simulate(coach, track, BadIrregularity(np.nan), 100.0, s_end_m=60.0)
+    with pytest.raises(ValueError, match="integrator = 'rk4'"):
+        simulate(coach, track, None, 100.0, s_end_m=10, integrator="rk4")
     with pytest.raises(RuntimeError, match="Sc9.*diverged"):
         simulate_batch(coach, track, BadIrregularity(1.0), 100.0, [None], s_end_m=60.0,
                        run_names=["Sc9"])
+
+
+def test_discretise_matches_the_closed_form_integrals():
+    """Phi = e^{ah} and P_k = int_0^h e^{a(h-t)} (t/h)^k dt = h sum_j (ah)^j k! / (j+k+1)!
+    (the exponential's series integrated term by term against the Beta integral), on a
+    diagonal A and on the same A in another basis (the propagators transform as A does)."""
+    import math
+
+    a = np.array([-400.0, -3.0, 0.5, 25.0])
+    h = 1.25e-3
+    Phi, P0, P1, P2 = discretise(np.diag(a), h)
+    series = [h * sum((a * h) ** j * math.factorial(k) / math.factorial(j + k + 1)
+                      for j in range(40)) for k in range(3)]
+    for got, want in ((Phi, np.exp(a * h)), (P0, series[0]), (P1, series[1]), (P2, series[2])):
+        np.testing.assert_allclose(np.diag(got), want, rtol=1e-12)
+        assert np.abs(got - np.diag(np.diag(got))).max() == 0.0
+    T = np.random.default_rng(0).normal(size=(4, 4)) + 3 * np.eye(4)
+    Ti = np.linalg.inv(T)
+    for got, want in zip(discretise(T @ np.diag(a) @ Ti, h), (Phi, P0, P1, P2)):
+        np.testing.assert_allclose(got, T @ want @ Ti, rtol=1e-8, atol=1e-12 * np.abs(want).max())
+
+
+def test_output_forces_belong_to_the_output_states(profile_coach, zmigrod):
+    """The wheel forces of a run come from the step loop's own evaluations; they equal the
+    contact re-evaluated at the stored states and inputs, sample by sample (an off-by-one
+    sample would differ by a step's change), and the last sample's (evaluated apart) too."""
+    from damperml.sim.simulation import _contact_params
+
+    irr = TrackIrregularities(seed=1)
+    kw = {"s_start_m": 598.0, "s_end_m": 604.0}
+    for integrator, sub in (("etd2", 8), ("etd3", 4)):
+        r = simulate(profile_coach, zmigrod, irr, 160.0, {"2R": 0.5}, keep_states=True,
+                     substeps=sub, integrator=integrator, **kw)
+        m = profile_coach.with_damper_fractions({"2R": 0.5})
+        W = InputProfile(m, zmigrod, irr, 160.0 / 3.6, kw["s_start_m"], kw["s_end_m"])(
+            r.distance_m)[0]
+        _, det = nonlinear_forces(m, r.states, W, _contact_params(m, 160.0 / 3.6),
+                                  return_details=True)
+        n = len(r.time_s)
+        got = r.extra["creep_force_y_N"]
+        want = det.reshape(n, 8, 8)[:, :, 1]
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-6 * np.abs(want).max())
+        assert np.abs(np.diff(want, axis=0)).max() > 1e3 * 1e-6 * np.abs(want).max()
 
 
 def test_input_profile_curve_geometry(coach):
@@ -395,3 +458,4 @@ def test_profile_integrator_matches_solve_ivp_radau(profile_coach, zmigrod):
         assert r.extra["flange_contact"][:, 1].all()
         errs.append((np.abs(r.states - x_ref).max(axis=0) / rng_).max())
     assert errs[0] < 0.01 and errs[1] < errs[0] / 3, errs
+    _check_etd3(profile_coach, zmigrod, irr, None, kw, x_ref, rng_, errs[0])

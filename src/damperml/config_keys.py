@@ -32,7 +32,8 @@ GROUP_KEYS: dict[str, Schema] = {
     "simulate": {  # conf/simulate/*.yaml, damperml.apps.simulate
         "campaign": None, "scenarios": None, "speeds_kmh": None,
         "speed_sampling": ("range_kmh", "per_seed"), "seeds": None, "fs_hz": None,
-        "substeps": None, "s_start_m": None, "s_end_m": None, "sensor_noise": ("std_ms2",),
+        "substeps": None, "integrator": None, "s_start_m": None, "s_end_m": None,
+        "sensor_noise": ("std_ms2",),
         "payload_kg": None, "payload_variation": ("max_kg",), "n_jobs": None,
         "overwrite": None, "contact_outputs": None,
         "irregularity": None,  # its keys are checked by apps.simulate.campaign_irregularity

@@ -59,7 +59,7 @@ from damperml.runs import read_run_meta, run_input_hash, write_run
 from damperml.scenarios import Scenario, scenarios_from_config
 from damperml.sim.contact import contact_input_digest
 from damperml.sim.irregularity import IRREGULARITY_KEYS, load_irregularities
-from damperml.sim.simulation import critical_speed_kmh, simulate_batch
+from damperml.sim.simulation import INTEGRATORS, critical_speed_kmh, simulate_batch
 from damperml.sim.track import load_track
 from damperml.sim.vehicle import CoachModel
 
@@ -95,7 +95,8 @@ IRREGULARITY_SCHEMA = dict.fromkeys((*IRREGULARITY_KEYS, "spectrum", "seed", "na
 <damperml.sim.irregularity.Irregularities.from_config>` reads (checked there too, but only
 inside a worker, after other batches ran)."""
 
-SIMULATED_META: tuple[str, ...] = ("s_start_m", "s_end_m", "substeps", "critical_speed_kmh")
+SIMULATED_META: tuple[str, ...] = ("s_start_m", "s_end_m", "substeps", "integrator",
+                                   "critical_speed_kmh")
 """Entries of :attr:`RunResult.meta` a run file adds to its planned meta."""
 
 
@@ -111,6 +112,9 @@ class RunSpec:
     input_hash: str
     path: Path
     meta: dict = field(default_factory=dict)
+    member: int = 0
+    """Place in the planned (seed, speed) batch: where its sensor noise sits in the batch's
+    noise stream (:func:`run_noise`), whichever runs it is simulated with."""
 
 
 def check_simulate_keys(cfg: DictConfig) -> None:
@@ -221,6 +225,11 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
         "substeps": int(sim.substeps),
         "damperml_version": damperml.__version__,
     }
+    integrator = str(sim.integrator)
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"simulate.integrator = {integrator!r}; expected one of {INTEGRATORS}")
+    if integrator != "etd2":  # etd2 runs keep the hashes they had before etd3 existed
+        common["integrator"] = integrator
     contact_digest = contact_input_digest(common["vehicle"])  # profile files' bytes
     if contact_digest is not None:
         common["contact_input_sha256"] = contact_digest
@@ -270,7 +279,8 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
                     # what the file holds, not an input: the same run either way
                     "contact_outputs": contact_outputs,
                 }
-                batch.append(RunSpec(run_id, sc, speed, seed, payload, h, out_dir / f"{run_id}.npz", meta))
+                batch.append(RunSpec(run_id, sc, speed, seed, payload, h,
+                                     out_dir / f"{run_id}.npz", meta, member=len(batch)))
             batches.append(batch)
     return batches
 
@@ -355,11 +365,45 @@ def _is_done(spec: RunSpec, overwrite: bool) -> bool:
     )
 
 
+def run_noise(spec: RunSpec, shape: tuple[int, int], std_ms2: float) -> np.ndarray:
+    """A run's sensor noise [m/s^2]: white, Gaussian, ``std_ms2``.
+
+    One stream per (seed, speed) batch, each run's draws at its place in the planned batch
+    (``spec.member``; the draws of the runs before it are skipped): a resumed or split batch
+    gives every run the noise the whole batch would have given it (before, a resumed batch's
+    first missing run took the first run's draws), and the campaigns written before keep
+    theirs, bit for bit."""
+    gen = np.random.default_rng([spec.seed, round(spec.speed_kmh * 10), 0x401])
+    skip = spec.member * shape[0] * shape[1]
+    while skip:
+        k = min(skip, 1 << 20)
+        gen.standard_normal(k)
+        skip -= k
+    return gen.normal(0.0, std_ms2, shape)
+
+
+def worker_tasks(batches: list[list[RunSpec]], n_jobs: int) -> list[list[RunSpec]]:
+    """The batches as worker tasks, the longest first (a run's duration goes as 1/speed).
+
+    With fewer than two batches per worker each batch is split into parts of consecutive runs,
+    so that the workers finish together (the study's 2 batches on 2 workers: 4 tasks instead
+    of 100 km/h's batch alone taking 1.6x as long as 160 km/h's). A part gives its runs the
+    same files as the whole batch: the noise does not depend on the batch-mates
+    (:func:`run_noise`), the dynamics not at all (members do not interact)."""
+    tasks = batches
+    if n_jobs > 1 and 0 < len(batches) < 2 * n_jobs:
+        parts = -(-2 * n_jobs // len(batches))
+        tasks = [b[i * len(b) // parts:(i + 1) * len(b) // parts]
+                 for b in batches for i in range(parts)]
+        tasks = [t for t in tasks if t]
+    return sorted(tasks, key=lambda t: -len(t) / t[0].speed_kmh)
+
+
 def simulate_and_write_batch(cfg_yaml: str, batch: list[RunSpec]) -> list[str]:
     """Simulate one batch and write its run files (runs in a worker process).
 
     Each file's meta is the planned meta (:func:`plan_runs`) plus what only the simulation
-    knows: ``s_start_m``, ``s_end_m`` (the last sample's position), ``substeps`` and the
+    knows: ``s_start_m``, ``s_end_m`` (the last sample's position), ``substeps``, ``integrator`` and the
     configuration's ``critical_speed_kmh``.
 
     Parameters
@@ -381,17 +425,18 @@ def simulate_and_write_batch(cfg_yaml: str, batch: list[RunSpec]) -> list[str]:
     irregularities = load_irregularities(campaign_irregularity(cfg), seed=first.seed)
     model = CoachModel.from_config(OmegaConf.to_container(cfg.vehicle, resolve=True))
     noise = float(sim.sensor_noise.std_ms2) if sim.sensor_noise else None
-    rng = np.random.default_rng([first.seed, round(first.speed_kmh * 10), 0x401])
     results = simulate_batch(
         model, layout, irregularities, first.speed_kmh,
         [spec.scenario.fractions() for spec in batch],
         fs_hz=float(sim.fs_hz), s_start_m=float(sim.s_start_m),
         s_end_m=None if sim.s_end_m is None else float(sim.s_end_m),
-        sensor_noise=noise, rng=rng, substeps=int(sim.substeps),
+        substeps=int(sim.substeps), integrator=str(sim.integrator),
         payload_kg=first.payload_kg, run_names=[spec.run_id for spec in batch],
     )
     sections = [[int(sec.number), float(sec.start_m), float(sec.end_m)] for sec in layout.sections]
     for spec, result in zip(batch, results):
+        if noise:
+            result.acc = result.acc + run_noise(spec, result.acc.shape, noise)
         simulated = {k: result.meta[k] for k in SIMULATED_META}
         arrays = result.arrays()
         if not spec.meta["contact_outputs"]:
@@ -491,7 +536,9 @@ def simulate_campaign(cfg: DictConfig) -> list[Path]:
     log.info("campaign %s: %d runs, %d to simulate", cfg.simulate.campaign, n_total, n_todo)
     cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
     failures = []
-    n_jobs = max(1, min(int(cfg.simulate.n_jobs), len(todo) or 1))
+    n_jobs = int(cfg.simulate.n_jobs)
+    todo = worker_tasks(todo, n_jobs)
+    n_jobs = max(1, min(n_jobs, len(todo) or 1))
     pool = None
     try:
         with tqdm(total=n_todo, desc="simulate", unit="run") as bar:

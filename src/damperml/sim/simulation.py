@@ -3,8 +3,10 @@
 Integrator (docs/vehicle.md): the assembled linear system ``x' = A x + B w(t) + G g(x, t)`` is
 discretised exactly for its linear part (matrix exponential, first-order hold on the inputs
 ``w = [u; u']``), and the nonlinear forces ``g`` (creep saturation, flange contact, bump stops)
-are added by an exponential predictor-corrector (exponential Euler predictor, trapezoidal
-first-order-hold corrector, "ETD2"), 8 substeps per 200 Hz sample by default. The stiff creep
+are added by an exponential predictor-corrector: "etd2" (exponential Euler predictor,
+trapezoidal first-order-hold corrector; second order, 8 substeps per 200 Hz sample by default)
+or "etd3" (Adams-Bashforth predictor, corrector on the parabola through the previous, current
+and predicted forces; third order, for the same two force evaluations a step). The stiff creep
 damping (time constants of a few ms) lives in the exactly integrated linear part, so the step
 is limited only by the much slower nonlinear forces. The per-step loop is compiled with numba;
 the input response is one matrix product per chunk. A batch (several damper vectors on the
@@ -61,6 +63,7 @@ __all__ = [
     "INPUT_POINTS_PER_WAVELENGTH",
     "N_STATE",
     "N_W",
+    "INTEGRATORS",
     "InputProfile",
     "RunResult",
     "critical_speed_kmh",
@@ -124,8 +127,8 @@ class RunResult:
     meta : dict
         ``speed_kmh``, ``damper_fractions`` (:class:`damperml.scenarios.DamperFractions`),
         ``fs_hz``, ``s_start_m``, ``s_end_m`` (the last sample's carbody position),
-        ``substeps``, ``payload_kg``, ``sensor_noise`` and ``critical_speed_kmh`` of this
-        configuration: all deterministic, so a run file that keeps them stays reproducible.
+        ``substeps``, ``integrator``, ``payload_kg``, ``sensor_noise`` and
+        ``critical_speed_kmh`` of this configuration: all deterministic, so a run file that keeps them stays reproducible.
     states : ndarray (n, 52) or None
         State history, with ``keep_states`` only.
     """
@@ -368,22 +371,33 @@ def _irregularity_splines(irr: Any, lo: float, hi: float, ds: float) -> dict:
 # -- discretisation ------------------------------------------------------------------------
 
 
-def discretise(A: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact discretisation of ``x' = A x + w(t)`` with w linear over the step.
+def discretise(A: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact discretisation of ``x' = A x + w(t)`` with w a polynomial of degree <= 2 over the
+    step.
 
     Returns
     -------
-    Phi, P0, P1 : ndarray (n, n)
-        ``x(h) = Phi x0 + P0 w0 + P1 (w1 - w0) / h`` with ``P0 = int_0^h e^{A s} ds`` and
-        ``P1 = int_0^h e^{A (h - t)} t dt`` (Van Loan block exponential).
+    Phi, P0, P1, P2 : ndarray (n, n)
+        ``x(h) = Phi x0 + P0 w0 + P1 w1' + P2 w2''`` for ``w(t) = w0 + w1' t / h
+        + w2'' (t / h)^2``: ``P0 = int_0^h e^{A s} ds``, ``P1 = int_0^h e^{A (h - t)} t / h dt``,
+        ``P2 = int_0^h e^{A (h - t)} (t / h)^2 dt`` (Van Loan block exponential: block (0, j) of
+        ``expm`` is ``int_0^1 e^{A h (1 - s)} h s^(j-1) / (j-1)! ds``).
     """
     n = A.shape[0]
-    E = np.zeros((3 * n, 3 * n))
+    E = np.zeros((4 * n, 4 * n))
     E[:n, :n] = A * h
     E[:n, n:2 * n] = np.eye(n) * h
-    E[n:2 * n, 2 * n:] = np.eye(n)
+    E[n:2 * n, 2 * n:3 * n] = np.eye(n)
+    E[2 * n:3 * n, 3 * n:] = np.eye(n)
     F = expm(E)
-    return F[:n, :n], F[:n, n:2 * n], F[:n, 2 * n:] * h
+    return F[:n, :n], F[:n, n:2 * n], F[:n, 2 * n:3 * n], 2.0 * F[:n, 3 * n:]
+
+
+INTEGRATORS = ("etd2", "etd3")
+"""Schemes for the nonlinear forces (docs/vehicle.md, "Integrator"): ``etd2`` exponential
+Euler predictor and trapezoidal corrector (second order); ``etd3`` exponential Adams-Bashforth
+predictor and a corrector on the parabola through the last, the current and the predicted
+forces (third order, same two force evaluations per step)."""
 
 
 @dataclass
@@ -392,22 +406,23 @@ class _Discrete:
     Phi: np.ndarray
     Bd0: np.ndarray  # multiplies w_n
     Bd1: np.ndarray  # multiplies w_{n+1}
-    P0G: np.ndarray
-    P1G: np.ndarray  # already divided by h... times (g1 - g0)
+    P0G: np.ndarray  # times g held constant over the step
+    P1G: np.ndarray  # times the slope of g over the step, (g_{n+1} - g_n) for etd2
+    C3G: np.ndarray  # (P1 + P2) G / 2: etd3's corrector, times g_{n+1} - 2 g_n + g_{n-1}
 
 
 def _discrete_system(lin: LinearSystem, h: float) -> _Discrete:
-    Phi, P0, P1 = discretise(lin.A, h)
-    P1h = P1 / h
-    return _Discrete(lin, Phi, (P0 - P1h) @ lin.B, P1h @ lin.B, P0 @ lin.G, P1h @ lin.G)
+    Phi, P0, P1, P2 = discretise(lin.A, h)
+    return _Discrete(lin, Phi, (P0 - P1) @ lin.B, P1 @ lin.B, P0 @ lin.G, P1 @ lin.G,
+                     0.5 * (P1 + P2) @ lin.G)
 
 
-def _kernel_propagators(discs: Sequence[_Discrete]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Phi, P0G, P1G of every member stacked and transposed, (nb, 52, 52), (nb, 10, 52) x 2:
-    the step loop propagates column by column (axpy over the rows vectorises; the rows' dot
-    products did not)."""
+def _kernel_propagators(discs: Sequence[_Discrete]) -> tuple[np.ndarray, ...]:
+    """Phi, P0G, P1G, C3G of every member stacked and transposed, (nb, 52, 52),
+    (nb, 10, 52) x 3: the step loop propagates column by column (axpy over the rows
+    vectorises; the rows' dot products did not)."""
     return tuple(np.ascontiguousarray(np.stack([getattr(d, name).T for d in discs]))
-                 for name in ("Phi", "P0G", "P1G"))
+                 for name in ("Phi", "P0G", "P1G", "C3G"))
 
 
 # -- critical speed ------------------------------------------------------------------------
@@ -565,13 +580,19 @@ def _nl_eval(mode, x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp,
 
 
 @njit(cache=True, fastmath=True)
-def _integrate_chunk(X, Phi, P0G, P1G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp,
-                     cp, bt, bf, bslope, n_sub, out_X, qcols, bcols, mode, patches, rail_shift,
-                     creep):
+def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip,
+                     ivp, cp, bt, bf, bslope, n_sub, out_X, out_G, out_D, qcols, bcols, mode,
+                     patches, rail_shift, creep, order, G_prev, started):
     """Advance the batch X (nb, 52) over R.shape[1] steps; store every n_sub-th state.
 
-    ``Phi``, ``P0G``, ``P1G``: every member's propagators, transposed
-    (:func:`_kernel_propagators`).
+    ``Phi``, ``P0G``, ``P1G``, ``C3G``: every member's propagators, transposed
+    (:func:`_kernel_propagators`). ``order`` 2: etd2; 3: etd3, whose previous step's forces
+    ``G_prev`` (nb, 10) carry over from chunk to chunk (``started[b]`` 0: none yet, the first
+    step extrapolates nothing).
+
+    ``out_X[b, j]`` receives the state after step ``(j + 1) n_sub``; ``out_G[b, j]`` the forces
+    at the state before step ``j n_sub`` (the previous output sample: evaluated by the step
+    anyway), ``out_D[b, j]`` their per-wheel details (profile contact only).
 
     ``mode`` 0: linear contact (``cp`` rows of :func:`_contact_params`); 1: real-profile
     contact (``cp`` rows of :func:`damperml.sim.contact.profile_params`, with its tables)."""
@@ -591,6 +612,8 @@ def _integrate_chunk(X, Phi, P0G, P1G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, 
         phi = Phi[b]
         p0g = P0G[b]
         p1g = P1G[b]
+        c3g = C3G[b]
+        gm = G_prev[b]
         rb = R[b]
         qxb = Qx[b]
         qb = qin[b]
@@ -598,7 +621,20 @@ def _integrate_chunk(X, Phi, P0G, P1G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, 
         for k in range(nsteps):
             _nl_eval(mode, x, k, yt, vyt, kap, qb, bsin, qxb, Jbs, iy, ivy, ip, ivp, cpb, bt, bf,
                      bslope, g0, qcols, bcols, patches, rail_shift, creep, det, rows, normal)
-            # column form (axpy over the rows): vectorises; phi, p0g are transposed
+            if k % n_sub == 0:
+                j = k // n_sub
+                for c in range(ng):
+                    out_G[b, j, c] = g0[c]
+                if mode == 1:
+                    for i in range(4):
+                        for side in range(2):
+                            for f in range(8):
+                                out_D[b, j, i, side, f] = det[i, side, f]
+            if order == 3 and started[b] == 0:
+                started[b] = 1
+                for c in range(ng):
+                    gm[c] = g0[c]
+            # predictor; column form (axpy over the rows): vectorises; phi, p0g are transposed
             for r in range(n):
                 xp[r] = rb[k, r]
             for c in range(n):
@@ -609,16 +645,28 @@ def _integrate_chunk(X, Phi, P0G, P1G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, 
                 gc = g0[c]
                 for r in range(n):
                     xp[r] += p0g[c, r] * gc
+            if order == 3:  # Adams-Bashforth: g extrapolated along its last slope
+                for c in range(ng):
+                    gc = g0[c] - gm[c]
+                    for r in range(n):
+                        xp[r] += p1g[c, r] * gc
             _nl_eval(mode, xp, k + 1, yt, vyt, kap, qb, bsin, qxb, Jbs, iy, ivy, ip, ivp, cpb, bt,
                      bf, bslope, g1, qcols, bcols, patches, rail_shift, creep, det, rows, normal)
-            for c in range(ng):
-                g1[c] -= g0[c]
+            # corrector: etd2 g linear from g_n to g(x*); etd3 the parabola through g_{n-1},
+            # g_n, g(x*) (x+ - x* = (P1 + P2) G / 2 times its second difference)
             for r in range(n):
                 x[r] = xp[r]
-            for c in range(ng):
-                gc = g1[c]
-                for r in range(n):
-                    x[r] += p1g[c, r] * gc
+            if order == 3:
+                for c in range(ng):
+                    gc = g1[c] - 2.0 * g0[c] + gm[c]
+                    gm[c] = g0[c]
+                    for r in range(n):
+                        x[r] += c3g[c, r] * gc
+            else:
+                for c in range(ng):
+                    gc = g1[c] - g0[c]
+                    for r in range(n):
+                        x[r] += p1g[c, r] * gc
             if (k + 1) % n_sub == 0:
                 for r in range(n):
                     out_X[b, k_out, r] = x[r]
@@ -725,6 +773,7 @@ class _BatchGrid:
     s_end_m: float
     fs_hz: float
     substeps: int
+    integrator: str
 
     @property
     def speed_m_s(self) -> float:
@@ -747,13 +796,15 @@ class _BatchGrid:
 
 def _check_batch_arguments(layout: Any, speed_kmh: Any, fs_hz: float, s_start_m: float,
                            s_end_m: float | None, substeps: int, payload_kg: float,
-                           sensor_noise: float | None) -> _BatchGrid:
+                           sensor_noise: float | None, integrator: str) -> _BatchGrid:
     """Validate the scalar arguments of :func:`simulate_batch` (errors name the argument)."""
     v_kmh = _validate_speed(speed_kmh)
     if not (np.isfinite(fs_hz) and fs_hz > 0):
         raise ValueError(f"fs_hz = {fs_hz!r} must be > 0")
     if int(substeps) != substeps or substeps < 1:
         raise ValueError(f"substeps = {substeps!r} must be an integer >= 1")
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator = {integrator!r}; expected one of {INTEGRATORS}")
     if not (np.isfinite(payload_kg) and payload_kg >= 0):
         raise ValueError(f"payload_kg = {payload_kg!r} must be >= 0")
     if sensor_noise is not None and not (np.isfinite(sensor_noise) and sensor_noise >= 0):
@@ -764,7 +815,7 @@ def _check_batch_arguments(layout: Any, speed_kmh: Any, fs_hz: float, s_start_m:
     if not (0.0 <= s_start < s_end <= length + 1e-9):
         raise ValueError(f"segment [{s_start_m!r}, {s_end_m!r}] m must lie within [0, {length}] "
                          "with s_start_m < s_end_m")
-    return _BatchGrid(v_kmh, s_start, s_end, float(fs_hz), int(substeps))
+    return _BatchGrid(v_kmh, s_start, s_end, float(fs_hz), int(substeps), str(integrator))
 
 
 def _batch_models(model: CoachModel, fractions: Sequence[DamperFractions], payload_kg: float,
@@ -792,6 +843,7 @@ class _BatchMatrices:
     Phi: np.ndarray      # (nb, 52, 52), transposed (_kernel_propagators)
     P0G: np.ndarray      # (nb, 10, 52), transposed
     P1G: np.ndarray      # (nb, 10, 52), transposed
+    C3G: np.ndarray      # (nb, 10, 52), transposed (etd3's corrector)
     B_stack: np.ndarray  # (176, nb * 52): input response of [w_n, w_n+1]
     b_used: np.ndarray   # (176,) inputs some member responds to
     Q0: tuple            # static wheel load per member [N]
@@ -829,12 +881,13 @@ def _stack_matrices(models: Sequence[CoachModel], grid: _BatchGrid) -> _BatchMat
     if len(modes) != 1:
         raise ValueError(f"a batch needs one contact model; got {sorted(modes)}")
     mode, patches, rail_shift, creep = _profile_arrays(models[0])
-    Phi_t, P0G_t, P1G_t = _kernel_propagators(discs)
+    Phi_t, P0G_t, P1G_t, C3G_t = _kernel_propagators(discs)
     return _BatchMatrices(
         discs=discs,
         Phi=Phi_t,
         P0G=P0G_t,
         P1G=P1G_t,
+        C3G=C3G_t,
         B_stack=B_stack,
         b_used=np.any(B_stack != 0.0, axis=1),
         Q0=Q0, Qx_list=Qx_list, Qw_list=Qw_list, Qx_all=Qx_all,
@@ -850,13 +903,18 @@ def _stack_matrices(models: Sequence[CoachModel], grid: _BatchGrid) -> _BatchMat
 
 def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile: InputProfile,
                      grid: _BatchGrid, names: Sequence[str],
-                     fractions: Sequence[DamperFractions]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     fractions: Sequence[DamperFractions]) -> tuple[np.ndarray, ...]:
     """March the batch from its quasi-static start over the segment, chunk by chunk.
 
     Returns
     -------
     out_X : ndarray (nb, n_out, 52)
         States at the output samples.
+    out_G : ndarray (nb, n_out, 10)
+        Nonlinear forces at the output samples (the step loop's own evaluations, the last
+        sample's added here).
+    out_D : ndarray (nb, n_out, 4, 2, 8) or None
+        Their per-wheel details (profile contact; None for the linear contact).
     out_W : ndarray (n_out, 88)
         Inputs ``[u, u']`` at the output samples.
     out_rail : ndarray (n_out, 8)
@@ -877,6 +935,12 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
     out_rail = np.zeros((n_out, 8))
     out_W[0] = w0[0]
     out_rail[0] = profile(np.array([s_start]))[1][0]
+    out_G = np.zeros((nb, n_out, 10))
+    profile_mode = mats.mode == 1
+    out_D = np.zeros((nb, n_out, 4, 2, 8)) if profile_mode else None
+    order = 3 if grid.integrator == "etd3" else 2
+    G_prev = np.zeros((nb, 10))
+    started = np.zeros(nb, dtype=np.int64)
     k_done = 0
     chunk = CHUNK_STEPS - CHUNK_STEPS % substeps
     while k_done < n_steps:
@@ -900,11 +964,18 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
         n_chunk_out = (k1 - k_done) // substeps
         o0 = k_done // substeps + 1
         buf = np.zeros((nb, n_chunk_out, N_STATE))
-        _integrate_chunk(X, mats.Phi, mats.P0G, mats.P1G, R, yt, vyt, kap, qin, bsin,
+        # forces at outputs o0 - 1 ... (before each output interval's first step)
+        g_buf = np.zeros((nb, n_chunk_out, 10))
+        d_buf = np.zeros((nb, n_chunk_out if profile_mode else 0, 4, 2, 8))
+        _integrate_chunk(X, mats.Phi, mats.P0G, mats.P1G, mats.C3G, R, yt, vyt, kap, qin, bsin,
                          mats.Qx_all, mats.Jbs, iy, ivy, ip, ivp, mats.cps, mats.bump_table_m,
-                         mats.bump_table_N, mats.bump_slope, substeps, buf, mats.qcols,
-                         mats.bcols, mats.mode, mats.patches, mats.rail_shift, mats.creep)
+                         mats.bump_table_N, mats.bump_slope, substeps, buf, g_buf, d_buf,
+                         mats.qcols, mats.bcols, mats.mode, mats.patches, mats.rail_shift,
+                         mats.creep, order, G_prev, started)
         out_X[:, o0:o0 + n_chunk_out] = buf
+        out_G[:, o0 - 1:o0 - 1 + n_chunk_out] = g_buf
+        if profile_mode:
+            out_D[:, o0 - 1:o0 - 1 + n_chunk_out] = d_buf
         out_W[o0:o0 + n_chunk_out] = W[substeps::substeps][:n_chunk_out]
         out_rail[o0:o0 + n_chunk_out] = rail[substeps::substeps][:n_chunk_out]
         bad = ~np.isfinite(X).all(axis=1) | (np.abs(X[:, iy]).max(axis=1) > 0.2) | \
@@ -916,7 +987,13 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
                 f"{s_start + v * h * k1:.1f} m (speed {grid.speed_kmh} km/h, damper_fractions "
                 f"{fractions[b].as_dict()})")
         k_done = k1
-    return out_X, out_W, out_rail
+    # the last sample's forces: the only ones no step evaluates
+    for b, (m, c) in enumerate(zip(models, mats.cps)):
+        g, det = nonlinear_forces(m, out_X[b, -1:], out_W[-1:], c, return_details=True)
+        out_G[b, -1] = g[0]
+        if profile_mode:
+            out_D[b, -1] = det[0]
+    return out_X, out_G, out_D, out_W, out_rail
 
 
 def simulate_batch(
@@ -932,6 +1009,7 @@ def simulate_batch(
     sensor_noise: float | None = None,
     rng: np.random.Generator | int | None = None,
     substeps: int = 8,
+    integrator: str = "etd2",
     payload_kg: float = 0.0,
     run_names: Sequence[str] | None = None,
     keep_states: bool = False,
@@ -964,7 +1042,9 @@ def simulate_batch(
     substeps : int
         Integrator steps per output sample (default 8: 0.625 ms at 200 Hz; worst state and
         channel error below 1 % against a converged solution, see docs/vehicle.md).
-    payload_kg : float
+    integrator : {"etd2", "etd3"}
+        Scheme for the nonlinear forces (:data:`INTEGRATORS`): ``etd3`` at 4 substeps is
+        more accurate than ``etd2`` at 8 and takes half the steps (docs/vehicle.md).    payload_kg : float
         Extra carbody mass [kg] (>= 0; 0 = the benchmark's empty coach). Payload and speed
         variation across runs are the simulate app's (``simulate.payload_variation``,
         ``simulate.speed_sampling``).
@@ -987,7 +1067,7 @@ def simulate_batch(
         Non-finite or diverging states during a run (names the run).
     """
     grid = _check_batch_arguments(layout, speed_kmh, fs_hz, s_start_m, s_end_m, substeps,
-                                  payload_kg, sensor_noise)
+                                  payload_kg, sensor_noise, integrator)
     fractions = [DamperFractions(f) for f in damper_fractions_list]
     if not fractions:
         raise ValueError("damper_fractions_list is empty")
@@ -1000,13 +1080,16 @@ def simulate_batch(
         profile = InputProfile(models[0], layout, irregularities, grid.speed_m_s,
                                grid.s_start_m, grid.s_end_m)
         mats = _stack_matrices(models, grid)
-        out_X, out_W, out_rail = _integrate_batch(models, mats, profile, grid, names, fractions)
-        return _batch_results(models, mats, grid, out_X, out_W, out_rail, fractions, names,
+        out_X, out_G, out_D, out_W, out_rail = _integrate_batch(models, mats, profile, grid,
+                                                                names, fractions)
+        return _batch_results(models, mats, grid, out_X, out_G, out_D, out_W, out_rail,
+                              fractions, names,
                               payload_kg, sensor_noise, gen, keep_states)
 
 
 def _batch_results(models: Sequence[CoachModel], mats: _BatchMatrices, grid: _BatchGrid,
-                   out_X: np.ndarray, out_W: np.ndarray, out_rail: np.ndarray,
+                   out_X: np.ndarray, out_G: np.ndarray, out_D: np.ndarray | None,
+                   out_W: np.ndarray, out_rail: np.ndarray,
                    fractions: Sequence[DamperFractions], names: Sequence[str], payload_kg: float,
                    sensor_noise: float | None, gen: np.random.Generator,
                    keep_states: bool) -> list[RunResult]:
@@ -1015,13 +1098,15 @@ def _batch_results(models: Sequence[CoachModel], mats: _BatchMatrices, grid: _Ba
     s_out = grid.s_start_m + grid.speed_m_s * t_out
     results = []
     for b, m in enumerate(models):
-        res = _postprocess(m, mats.discs[b].lin, out_X[b], out_W, out_rail, mats.Qx_list[b],
+        res = _postprocess(m, mats.discs[b].lin, out_X[b], out_G[b],
+                           None if out_D is None else out_D[b], out_W, out_rail, mats.Qx_list[b],
                            mats.Qw_list[b], mats.Q0[b], mats.cps[b], t_out, s_out)
         if sensor_noise:
             res.acc = res.acc + gen.normal(0.0, sensor_noise, res.acc.shape)
         res.meta = {"speed_kmh": grid.speed_kmh, "damper_fractions": fractions[b],
                     "fs_hz": grid.fs_hz, "s_start_m": grid.s_start_m,
                     "s_end_m": float(s_out[-1]), "substeps": grid.substeps,
+                    "integrator": grid.integrator,
                     "payload_kg": float(payload_kg), "sensor_noise": sensor_noise,
                     "critical_speed_kmh": critical_speed_kmh(m)}
         if keep_states:
@@ -1032,13 +1117,15 @@ def _batch_results(models: Sequence[CoachModel], mats: _BatchMatrices, grid: _Ba
     return results
 
 
-def _postprocess(m: CoachModel, lin: LinearSystem, X: np.ndarray, W: np.ndarray,
+def _postprocess(m: CoachModel, lin: LinearSystem, X: np.ndarray, g: np.ndarray,
+                 pdet: np.ndarray | None, W: np.ndarray,
                  rail: np.ndarray, Qx: np.ndarray, Qw: np.ndarray, Q0: float, cp: np.ndarray,
                  t_out: np.ndarray, s_out: np.ndarray) -> RunResult:
+    """One member's channels and wheel forces from its output states X, nonlinear forces g
+    (n, 10) and, for the profile contact, their per-wheel details pdet (n, 4, 2, 8)."""
     n = X.shape[0]
     iy, ivy, ip, ivp = _index_arrays()
     it, ik = _TRACK_Y_INPUTS, _CURVATURE_INPUTS
-    g, pdet = nonlinear_forces(m, X, W, cp, return_details=True)
     xdot = X @ lin.A.T + W @ lin.B.T + g @ lin.G.T
     qdd = xdot[:, N_DOF:]
     Sq, Sr, Su = sensor_matrices(m)
@@ -1234,8 +1321,9 @@ def _relax(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.ndarray, x0: 
                      np.ascontiguousarray(rows(q0 + qw @ wf)[None]),
                      rows(wf[:N_INPUT] @ m.bump_rows[:, N_DOF:].T), np.ascontiguousarray(qx[None]),
                      jbs, iy, ivy, ip, ivp, np.ascontiguousarray(cp[None]), bt, bf,
-                     float((bf[-1] - bf[-2]) / (bt[-1] - bt[-2])), n, out, qcols, bcols, mode,
-                     patches, rail_shift, creep)
+                     float((bf[-1] - bf[-2]) / (bt[-1] - bt[-2])), n, out, np.zeros((1, 1, 10)),
+                     np.zeros((1, 1 if mode == 1 else 0, 4, 2, 8)), qcols, bcols, mode, patches,
+                     rail_shift, creep, 2, np.zeros((1, 10)), np.zeros(1, dtype=np.int64))
     return X[0]
 
 
