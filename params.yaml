@@ -256,8 +256,8 @@ simulate:
   seeds:
   - 0
   fs_hz: 200.0
-  substeps: 4
-  integrator: etd3
+  substeps: 5
+  integrator: etd3_pec
   s_start_m: 0.0
   s_end_m: null
   sensor_noise: null

@@ -102,14 +102,14 @@ def test_runs_are_written_skipped_when_unchanged_and_resumed(tmp_path):
 
 
 def test_integrator_is_in_the_hash_and_the_meta_except_etd2s_old_hashes(tmp_path, monkeypatch):
-    """The study's default is etd3 at 4 substeps; the extended family (whose 60 GB of runs were
+    """The study's default is etd3_pec at 5 substeps; the extended family (whose 60 GB of runs were
     simulated before etd3 existed) pins etd2 at 8, and an etd2 run is hashed from the inputs it
     had then: without an ``integrator`` key. The run file records the scheme either way."""
     hashed = []
     real_hash = simulate_app.run_input_hash
     monkeypatch.setattr(simulate_app, "run_input_hash", lambda d: hashed.append(d) or real_hash(d))
     study = plan_runs(compose_config(root=tmp_path))[0][0]
-    assert (hashed[0]["substeps"], hashed[0]["integrator"]) == (4, "etd3")
+    assert (hashed[0]["substeps"], hashed[0]["integrator"]) == (5, "etd3_pec")
     hashed.clear()
     plan_runs(compose_config("experiment=diagnosis", root=tmp_path))
     assert hashed[0]["substeps"] == 8 and "integrator" not in hashed[0]
@@ -117,7 +117,7 @@ def test_integrator_is_in_the_hash_and_the_meta_except_etd2s_old_hashes(tmp_path
     etd2 = plan_runs(compose_config("simulate.integrator=etd2", root=tmp_path))[0][0]
     assert "integrator" not in hashed[0] and etd2.input_hash != study.input_hash
     rec = read_run(simulate_campaign(_cfg(tmp_path, "simulate.scenarios=[Sc1]"))[0])
-    assert (rec.meta["integrator"], rec.meta["substeps"]) == ("etd3", 4)
+    assert (rec.meta["integrator"], rec.meta["substeps"]) == ("etd3_pec", 5)
 
 
 def test_runs_without_contact_outputs_hold_the_same_accelerations(tmp_path):
@@ -203,7 +203,7 @@ def test_changed_inputs_are_an_error_unless_overwrite(tmp_path):
         ("simulate.scenarios=[]", "simulate.scenarios is empty"),
         ("simulate.fs_hz=10", (r"simulate.fs_hz = 10 Hz gives a Nyquist frequency of 5 Hz, "
                                r"not above the feature band's top 20.02 Hz")),
-        ("simulate.integrator=rk4", r"simulate.integrator = 'rk4'; expected one of \('etd2', 'etd3'\)"),
+        ("simulate.integrator=rk4", r"simulate.integrator = 'rk4'; expected one of \('etd2', 'etd3', 'etd3_pec'\)"),
     ],
 )
 def test_bad_config_names_the_parameter(tmp_path, override, message):

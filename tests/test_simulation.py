@@ -140,18 +140,21 @@ def test_integrator_matches_solve_ivp_radau_in_flange_contact(coach, zmigrod):
 
 
 def _check_etd3(model, layout, irr, fr, kw, x_ref, rng_, err_etd2_8):
-    """etd3 on the same reference: at 4 substeps more accurate than etd2 at 8, at 8 more than
-    5x more accurate (measured 6.8x linear, 9.7x profile), and faster than second order from 4
-    to 8 substeps (4.9x and 7.1x measured; etd2's is 3.7-3.8x: the inputs' first-order hold,
-    second order, is what keeps it from 8x)."""
-    errs = []
-    for sub in (4, 8):
+    """The third-order schemes on the same reference. etd3: at 4 substeps more accurate than
+    etd2 at 8, at 8 more than 5x more accurate (measured 6.8x linear, 9.7x profile), and
+    faster than second order from 4 to 8 substeps (4.9x and 7.1x measured; etd2's is 3.7-3.8x:
+    the inputs' first-order hold, second order, keeps it from 8x). etd3_pec (the study's
+    default at 5): at 5 more accurate than etd2 at 8 (5.3e-4 vs 8.4e-4 linear, 1.4e-3 vs
+    2.1e-3 profile), at 8 more than 4x (5.0x, 5.7x)."""
+    errs = {}
+    for integrator, sub in (("etd3", 4), ("etd3", 8), ("etd3_pec", 5), ("etd3_pec", 8)):
         r = simulate(model, layout, irr, 160.0, fr, substeps=sub, keep_states=True,
-                     integrator="etd3", **kw)
-        assert r.meta["integrator"] == "etd3"
-        errs.append((np.abs(r.states - x_ref).max(axis=0) / rng_).max())
-    assert errs[0] < err_etd2_8 and errs[1] < err_etd2_8 / 5, (errs, err_etd2_8)
-    assert errs[0] / errs[1] > 4.5, errs
+                     integrator=integrator, **kw)
+        assert r.meta["integrator"] == integrator
+        errs[integrator, sub] = (np.abs(r.states - x_ref).max(axis=0) / rng_).max()
+    assert errs["etd3", 4] < err_etd2_8 and errs["etd3", 8] < err_etd2_8 / 5, (errs, err_etd2_8)
+    assert errs["etd3", 4] / errs["etd3", 8] > 4.5, errs
+    assert errs["etd3_pec", 5] < err_etd2_8 and errs["etd3_pec", 8] < err_etd2_8 / 4, errs
 
 
 def test_batch_equals_single_runs_and_faults_matter(coach, zmigrod):
@@ -238,7 +241,7 @@ def test_output_forces_belong_to_the_output_states(profile_coach, zmigrod):
 
     irr = TrackIrregularities(seed=1)
     kw = {"s_start_m": 598.0, "s_end_m": 604.0}
-    for integrator, sub in (("etd2", 8), ("etd3", 4)):
+    for integrator, sub in (("etd2", 8), ("etd3", 4), ("etd3_pec", 5)):
         r = simulate(profile_coach, zmigrod, irr, 160.0, {"2R": 0.5}, keep_states=True,
                      substeps=sub, integrator=integrator, **kw)
         m = profile_coach.with_damper_fractions({"2R": 0.5})

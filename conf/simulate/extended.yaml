@@ -24,8 +24,8 @@ irregularity: {wavelength_min_m: 1.0}
 contact_outputs: false     # accelerations only: 15 instead of 46 MB a run (campaigns of 1000s of runs)
 # The campaigns built on these settings (extended, diagnosis, diagnosis-test, diagnosis-profile,
 # fleet, ...: 60+ GB of runs behind docs/results.md) were simulated with etd2 at 8 substeps;
-# pinned so that their runs keep their input hashes. A new campaign gains from etd3 at 4
-# (simulate.integrator=etd3 simulate.substeps=4): half the time, and with 1 m waves too a
-# smaller RMS and PSD error than etd2 at 8 (docs/vehicle.md, "Integrator").
+# pinned so that their runs keep their input hashes. A new campaign gains from the study's
+# scheme (simulate.integrator=etd3_pec simulate.substeps=5): 0.4x the contact evaluations, and
+# with 1 m waves too a smaller error than etd2 at 8 (docs/vehicle.md, "Integrator").
 substeps: 8
 integrator: etd2

@@ -6,9 +6,10 @@ speeds_kmh: [100, 160]
 speed_sampling: null       # or {range_kmh: [lo, hi], per_seed: n}: speeds drawn per seed
 seeds: [0]
 fs_hz: 200.0               # output sampling rate [Hz]
-substeps: 4                # integrator steps per output sample (docs/vehicle.md: accuracy)
-integrator: etd3           # etd3 at 4 substeps: more accurate than etd2 at 8, half the steps
-                           # (docs/vehicle.md, "Integrator"); etd2 is the scheme before issue 13
+substeps: 5                # integrator steps per output sample (docs/vehicle.md: accuracy)
+integrator: etd3_pec       # etd2 | etd3 | etd3_pec. etd3_pec at 5 substeps: more accurate than
+                           # etd2 at 8 (the scheme before issue 13) for 0.4x its contact
+                           # evaluations (docs/vehicle.md, "Integrator")
 s_start_m: 0.0
 s_end_m: null              # null = whole track
 sensor_noise: null         # or {std_ms2: 0.05}: white noise on every channel [m/s^2]

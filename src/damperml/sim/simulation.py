@@ -6,7 +6,8 @@ discretised exactly for its linear part (matrix exponential, first-order hold on
 are added by an exponential predictor-corrector: "etd2" (exponential Euler predictor,
 trapezoidal first-order-hold corrector; second order, 8 substeps per 200 Hz sample by default)
 or "etd3" (Adams-Bashforth predictor, corrector on the parabola through the previous, current
-and predicted forces; third order, for the same two force evaluations a step). The stiff creep
+and predicted forces; third order, for the same two force evaluations a step), or "etd3_pec"
+(etd3 with one evaluation a step; the study's default, 5 substeps). The stiff creep
 damping (time constants of a few ms) lives in the exactly integrated linear part, so the step
 is limited only by the much slower nonlinear forces. The per-step loop is compiled with numba;
 the input response is one matrix product per chunk. A batch (several damper vectors on the
@@ -393,11 +394,14 @@ def discretise(A: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndar
     return F[:n, :n], F[:n, n:2 * n], F[:n, 2 * n:3 * n], 2.0 * F[:n, 3 * n:]
 
 
-INTEGRATORS = ("etd2", "etd3")
+INTEGRATORS = ("etd2", "etd3", "etd3_pec")
 """Schemes for the nonlinear forces (docs/vehicle.md, "Integrator"): ``etd2`` exponential
 Euler predictor and trapezoidal corrector (second order); ``etd3`` exponential Adams-Bashforth
 predictor and a corrector on the parabola through the last, the current and the predicted
-forces (third order, same two force evaluations per step)."""
+forces (third order, the same two force evaluations per step); ``etd3_pec`` etd3 with one
+evaluation per step, the predicted state's forces standing in for the corrected state's in
+the next step (its error O(h^3), so still third order), plus one at every output sample so
+that the stored forces and accelerations are the state's own."""
 
 
 @dataclass
@@ -582,13 +586,14 @@ def _nl_eval(mode, x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp,
 @njit(cache=True, fastmath=True)
 def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip,
                      ivp, cp, bt, bf, bslope, n_sub, out_X, out_G, out_D, qcols, bcols, mode,
-                     patches, rail_shift, creep, order, G_prev, started):
+                     patches, rail_shift, creep, scheme, G_prev, started):
     """Advance the batch X (nb, 52) over R.shape[1] steps; store every n_sub-th state.
 
     ``Phi``, ``P0G``, ``P1G``, ``C3G``: every member's propagators, transposed
-    (:func:`_kernel_propagators`). ``order`` 2: etd2; 3: etd3, whose previous step's forces
-    ``G_prev`` (nb, 10) carry over from chunk to chunk (``started[b]`` 0: none yet, the first
-    step extrapolates nothing).
+    (:func:`_kernel_propagators`). ``scheme``: the index in :data:`INTEGRATORS` (0 etd2,
+    1 etd3, 2 etd3_pec); etd3's previous step's forces ``G_prev`` (nb, 10) carry over from
+    chunk to chunk (``started[b]`` 0: none yet, the first step extrapolates nothing). A chunk
+    starts on an output sample, where etd3_pec evaluates the state's forces anyway.
 
     ``out_X[b, j]`` receives the state after step ``(j + 1) n_sub``; ``out_G[b, j]`` the forces
     at the state before step ``j n_sub`` (the previous output sample: evaluated by the step
@@ -619,8 +624,13 @@ def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs,
         qb = qin[b]
         cpb = cp[b]
         for k in range(nsteps):
-            _nl_eval(mode, x, k, yt, vyt, kap, qb, bsin, qxb, Jbs, iy, ivy, ip, ivp, cpb, bt, bf,
-                     bslope, g0, qcols, bcols, patches, rail_shift, creep, det, rows, normal)
+            if scheme != 2 or k % n_sub == 0:
+                _nl_eval(mode, x, k, yt, vyt, kap, qb, bsin, qxb, Jbs, iy, ivy, ip, ivp, cpb, bt,
+                         bf, bslope, g0, qcols, bcols, patches, rail_shift, creep, det, rows,
+                         normal)
+            else:  # etd3_pec: the forces at the last step's predicted state (same input row)
+                for c in range(ng):
+                    g0[c] = g1[c]
             if k % n_sub == 0:
                 j = k // n_sub
                 for c in range(ng):
@@ -630,7 +640,7 @@ def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs,
                         for side in range(2):
                             for f in range(8):
                                 out_D[b, j, i, side, f] = det[i, side, f]
-            if order == 3 and started[b] == 0:
+            if scheme != 0 and started[b] == 0:
                 started[b] = 1
                 for c in range(ng):
                     gm[c] = g0[c]
@@ -645,7 +655,7 @@ def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs,
                 gc = g0[c]
                 for r in range(n):
                     xp[r] += p0g[c, r] * gc
-            if order == 3:  # Adams-Bashforth: g extrapolated along its last slope
+            if scheme != 0:  # Adams-Bashforth: g extrapolated along its last slope
                 for c in range(ng):
                     gc = g0[c] - gm[c]
                     for r in range(n):
@@ -656,7 +666,7 @@ def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs,
             # g_n, g(x*) (x+ - x* = (P1 + P2) G / 2 times its second difference)
             for r in range(n):
                 x[r] = xp[r]
-            if order == 3:
+            if scheme != 0:
                 for c in range(ng):
                     gc = g1[c] - 2.0 * g0[c] + gm[c]
                     gm[c] = g0[c]
@@ -938,7 +948,7 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
     out_G = np.zeros((nb, n_out, 10))
     profile_mode = mats.mode == 1
     out_D = np.zeros((nb, n_out, 4, 2, 8)) if profile_mode else None
-    order = 3 if grid.integrator == "etd3" else 2
+    scheme = INTEGRATORS.index(grid.integrator)
     G_prev = np.zeros((nb, 10))
     started = np.zeros(nb, dtype=np.int64)
     k_done = 0
@@ -971,7 +981,7 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
                          mats.Qx_all, mats.Jbs, iy, ivy, ip, ivp, mats.cps, mats.bump_table_m,
                          mats.bump_table_N, mats.bump_slope, substeps, buf, g_buf, d_buf,
                          mats.qcols, mats.bcols, mats.mode, mats.patches, mats.rail_shift,
-                         mats.creep, order, G_prev, started)
+                         mats.creep, scheme, G_prev, started)
         out_X[:, o0:o0 + n_chunk_out] = buf
         out_G[:, o0 - 1:o0 - 1 + n_chunk_out] = g_buf
         if profile_mode:
@@ -1042,9 +1052,10 @@ def simulate_batch(
     substeps : int
         Integrator steps per output sample (default 8: 0.625 ms at 200 Hz; worst state and
         channel error below 1 % against a converged solution, see docs/vehicle.md).
-    integrator : {"etd2", "etd3"}
-        Scheme for the nonlinear forces (:data:`INTEGRATORS`): ``etd3`` at 4 substeps is
-        more accurate than ``etd2`` at 8 and takes half the steps (docs/vehicle.md).    payload_kg : float
+    integrator : {"etd2", "etd3", "etd3_pec"}
+        Scheme for the nonlinear forces (:data:`INTEGRATORS`): ``etd3`` at 4 substeps and
+        ``etd3_pec`` at 5 are more accurate than ``etd2`` at 8, at 0.5x and 0.4x its force
+        evaluations (docs/vehicle.md).    payload_kg : float
         Extra carbody mass [kg] (>= 0; 0 = the benchmark's empty coach). Payload and speed
         variation across runs are the simulate app's (``simulate.payload_variation``,
         ``simulate.speed_sampling``).
@@ -1323,7 +1334,7 @@ def _relax(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.ndarray, x0: 
                      jbs, iy, ivy, ip, ivp, np.ascontiguousarray(cp[None]), bt, bf,
                      float((bf[-1] - bf[-2]) / (bt[-1] - bt[-2])), n, out, np.zeros((1, 1, 10)),
                      np.zeros((1, 1 if mode == 1 else 0, 4, 2, 8)), qcols, bcols, mode, patches,
-                     rail_shift, creep, 2, np.zeros((1, 10)), np.zeros(1, dtype=np.int64))
+                     rail_shift, creep, 0, np.zeros((1, 10)), np.zeros(1, dtype=np.int64))
     return X[0]
 
 
