@@ -5,7 +5,10 @@ by side in one run (``vehicle=manchester_coach``: linear; ``manchester_coach_pro
 profiles), so the shared machine's load affects both alike:
 
 * wall time and peak memory (process peak RSS) of the default dataset: Sc1-Sc8 at 100 and
-  160 km/h over the whole 7725 m Zmigrod track, one irregularity realisation;
+  160 km/h over the whole 7725 m Zmigrod track, one irregularity realisation; with the study's
+  scheme (``conf/simulate/study.yaml``: etd3_pec at 5 substeps) and the one before it (etd2 at 8)
+  in one process and in two (one per speed); and ``damperml-simulate``'s own run of it
+  (``simulate_campaign``, 2 workers, files written to a temporary root);
 * the share of a step spent in the contact law, timed alone in a compiled loop like the step
   loop's on the wheelset inputs of a run, against the whole step;
 * speed-up over ``scipy.integrate.solve_ivp`` (Radau) on the same equations and segment (a
@@ -58,24 +61,32 @@ def _fractions():
     return list(scen), [s.fractions() for s in scen.values()]
 
 
-def _one_speed(speed: float, vehicle: str = "manchester_coach") -> tuple[float, float]:
+with open(ROOT / "conf" / "simulate" / "study.yaml") as _fh:
+    _STUDY = yaml.safe_load(_fh)
+SCHEMES = {"study": {"integrator": _STUDY["integrator"], "substeps": int(_STUDY["substeps"])},
+           "before": {"integrator": "etd2", "substeps": 8}}
+"""The study's integrator (conf/simulate/study.yaml) and the scheme before it, timed side by
+side."""
+
+
+def _one_speed(speed: float, vehicle: str, scheme: dict) -> tuple[float, float]:
     """Worker: simulate the 8 scenarios at one speed; return (wall, cpu) seconds."""
     model, track, irr = load_vehicle(vehicle), load_track("zmigrod"), TrackIrregularities(seed=0)
     names, fracs = _fractions()
     w0, c0 = time.perf_counter(), time.process_time()
-    simulate_batch(model, track, irr, speed, fracs, run_names=names)
+    simulate_batch(model, track, irr, speed, fracs, run_names=names, **scheme)
     return time.perf_counter() - w0, time.process_time() - c0
 
 
-def _dataset(model, vehicle: str, track, irr, names, fracs) -> dict:
-    """The default dataset in one process and in two (one per speed)."""
+def _dataset(model, vehicle: str, track, irr, names, fracs, scheme: dict) -> dict:
+    """The default dataset in one process and in two (one per speed), with one scheme."""
     from concurrent.futures import ProcessPoolExecutor
 
     t0, c0 = time.perf_counter(), time.process_time()
     per_speed = {}
     for speed in (100.0, 160.0):
         t1 = time.perf_counter()
-        runs = simulate_batch(model, track, irr, speed, fracs, run_names=names)
+        runs = simulate_batch(model, track, irr, speed, fracs, run_names=names, **scheme)
         per_speed[str(speed)] = time.perf_counter() - t1
         n_samples = len(runs[0].time_s)
         del runs
@@ -84,16 +95,35 @@ def _dataset(model, vehicle: str, track, irr, names, fracs) -> dict:
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t1 = time.perf_counter()
     with ProcessPoolExecutor(2) as pool:
-        par = list(pool.map(_one_speed, (100.0, 160.0), (vehicle, vehicle)))
+        par = list(pool.map(_one_speed, (100.0, 160.0), (vehicle, vehicle), (scheme, scheme)))
     wall_par = time.perf_counter() - t1
-    member_steps = sum(8 * (track.length_m / (v / 3.6)) * 200.0 * 8 for v in (100.0, 160.0))
-    return {"vehicle": vehicle, "runs": 16, "track_m": track.length_m, "wall_s": wall,
+    member_steps = sum(8 * (track.length_m / (v / 3.6)) * 200.0 * scheme["substeps"]
+                       for v in (100.0, 160.0))
+    return {"vehicle": vehicle, **scheme, "runs": 16, "track_m": track.length_m, "wall_s": wall,
             "cpu_s": cpu, "wall_s_per_speed": per_speed, "wall_s_two_processes": wall_par,
             "worker_wall_cpu_s": par, "peak_rss_MB": peak_mb,
             "us_per_member_step": 1e6 * wall / member_steps,
             "cpu_us_per_member_step": 1e6 * cpu / member_steps,
             "samples_per_run_160kmh": n_samples, "target_wall_s": 10.0,
             "load_average_after": os.getloadavg()}
+
+
+def _campaign(vehicle: str) -> dict:
+    """``damperml-simulate vehicle=<vehicle>`` on the study's defaults (16 runs, 2 workers,
+    the app's task split), into a temporary root: what a user waits for, files included."""
+    from damperml.apps.simulate import simulate_campaign
+    from damperml.io import compose_config
+
+    with tempfile.TemporaryDirectory(dir=ROOT / "data") as root:
+        cfg = compose_config(f"paths.root_dir={root}", f"vehicle={vehicle}",
+                             "simulate.n_jobs=2")
+        t1 = time.perf_counter()
+        paths = simulate_campaign(cfg)
+        wall = time.perf_counter() - t1
+        size_mb = sum(p.stat().st_size for p in paths) / 2**20
+    return {"command": f"damperml-simulate vehicle={vehicle} simulate.n_jobs=2", "runs": len(paths),
+            "wall_s": wall, "files_MB": size_mb, "target_wall_s": 10.0,
+            "integrator": cfg.simulate.integrator, "substeps": int(cfg.simulate.substeps)}
 
 
 @njit(fastmath=True)
@@ -120,10 +150,11 @@ def _contact_loop(mode, inp, cp, patches, rail_shift, creep, out):  # pragma: no
                 out[k, i] = fy
 
 
-def _contact_law_share(model, track, irr, cpu_us_per_member_step: float) -> dict:
-    """Time the contact law alone (two evaluations per step: predictor and corrector, four
-    wheelsets each) on the wheelset inputs of a 500 m run at 160 km/h recorded at the
-    integrator's own step (1600 Hz), against the dataset's whole step; CPU time."""
+def _contact_law_share(model, track, irr, cpu_us_per_member_step: float, scheme: dict) -> dict:
+    """Time the contact law alone on the wheelset inputs of a 500 m run at 160 km/h recorded
+    at 1600 Hz, against the dataset's whole step (CPU time). Evaluations per step and
+    wheelset: 2 for etd2 and etd3 (predictor and corrector), ``1 + 1 / substeps`` for
+    etd3_pec (one a step, one more at each output sample)."""
     from damperml.sim import simulation as sim
     from damperml.sim.vehicle import N_INPUT
 
@@ -149,9 +180,10 @@ def _contact_law_share(model, track, irr, cpu_us_per_member_step: float) -> dict
         _contact_loop(mode, inp, cp, patches, rail_shift, creep, out)
         best = min(best, time.process_time() - c1)
     per_wheelset_ns = 1e9 * best / (4 * inp.shape[0])
-    per_step_us = 8 * per_wheelset_ns / 1e3
-    return {"cpu_ns_per_wheelset_evaluation": per_wheelset_ns,
-            "evaluations_per_step": 8, "cpu_us_per_step_in_contact": per_step_us,
+    per_step = 4 * (1 + 1 / scheme["substeps"] if scheme["integrator"] == "etd3_pec" else 2)
+    per_step_us = per_step * per_wheelset_ns / 1e3
+    return {"cpu_ns_per_wheelset_evaluation": per_wheelset_ns, **scheme,
+            "evaluations_per_step": per_step, "cpu_us_per_step_in_contact": per_step_us,
             "cpu_us_per_member_step": cpu_us_per_member_step,
             "share_of_step": per_step_us / cpu_us_per_member_step,
             "note": "the contact law alone (no wheel loads, bump stops or propagation) in a "
@@ -170,13 +202,18 @@ def _speedup(model, track, irr, quick: bool, label: str) -> dict:
     t_tight = time.perf_counter() - t1
     scale = np.abs(x_tight).max(axis=0) + 1e-12
     ours_rows = []
-    for sub in (5, 8, 10, 20):
-        t1 = time.perf_counter()
-        ours = simulate(model, track, irr, 160.0, fault, keep_states=True, substeps=sub, **seg)
-        t_ours = time.perf_counter() - t1
-        err = float((np.abs(ours.states - x_tight).max(axis=0) / scale).max())
-        ours_rows.append({"substeps": sub, "wall_s": t_ours, "max_rel_error": err})
-        print(f"[{label}] ours, {sub} substeps: {t_ours:.3f} s, error {err:.2e}")
+    for integrator, subs in (("etd2", (5, 8, 10, 20)), ("etd3", (3, 4, 5, 8)),
+                             ("etd3_pec", (4, 5, 6, 8))):
+        for sub in subs:
+            t1 = time.perf_counter()
+            ours = simulate(model, track, irr, 160.0, fault, keep_states=True, substeps=sub,
+                            integrator=integrator, **seg)
+            t_ours = time.perf_counter() - t1
+            err = float((np.abs(ours.states - x_tight).max(axis=0) / scale).max())
+            ours_rows.append({"integrator": integrator, "substeps": sub, "wall_s": t_ours,
+                              "max_rel_error": err})
+            print(f"[{label}] ours, {integrator} at {sub} substeps: {t_ours:.3f} s, error "
+                  f"{err:.2e}")
     ref_rows = []
     for rtol in (1e-2, 1e-3, 1e-4, 1e-5):
         t1 = time.perf_counter()
@@ -192,10 +229,10 @@ def _speedup(model, track, irr, quick: bool, label: str) -> dict:
         ok = [r for r in ref_rows if r["max_rel_error"] <= row["max_rel_error"]]
         ref = (min(ok, key=lambda r: r["wall_s"]) if ok
                else min(ref_rows, key=lambda r: r["max_rel_error"]))
-        pairs.append({"substeps": row["substeps"], "reference_rtol": ref["rtol"],
-                      "speedup": ref["wall_s"] / row["wall_s"]})
-        print(f"[{label}] speed-up at equal accuracy ({row['substeps']} substeps vs Radau rtol "
-              f"{ref['rtol']:g}): {ref['wall_s'] / row['wall_s']:.0f}x")
+        pairs.append({"integrator": row["integrator"], "substeps": row["substeps"],
+                      "reference_rtol": ref["rtol"], "speedup": ref["wall_s"] / row["wall_s"]})
+        print(f"[{label}] speed-up at equal accuracy ({row['integrator']} at {row['substeps']} "
+              f"substeps vs Radau rtol {ref['rtol']:g}): {ref['wall_s'] / row['wall_s']:.0f}x")
     return {"segment": seg, "speed_kmh": 160.0, "fault": fault,
             "flange_contact": bool(ours.extra["flange_contact"].any()),
             "error_measure": "max over states of max|x - x_tight| / max|x_tight|",
@@ -232,15 +269,25 @@ def main() -> dict:
         simulate(model, track, irr, 100.0, s_end_m=10.0)
         res = {}
         # 1. default dataset -----------------------------------------------------------------
-        res["default_dataset"] = d = _dataset(model, vehicle, track, irr, names, fracs)
-        print(f"[{contact_model}] default dataset (16 runs x 7725 m): {d['wall_s']:.1f} s wall "
-              f"({d['cpu_s']:.1f} s CPU) in one process, {d['wall_s_two_processes']:.1f} s on "
-              f"two processes (target 10 s); {d['us_per_member_step']:.2f} us per run and "
-              f"step; peak RSS {d['peak_rss_MB']:.0f} MB")
+        for key, scheme in (("default_dataset_before", SCHEMES["before"]),
+                            ("default_dataset", SCHEMES["study"])):
+            res[key] = d = _dataset(model, vehicle, track, irr, names, fracs, scheme)
+            print(f"[{contact_model}] default dataset (16 runs x 7725 m), {scheme['integrator']} "
+                  f"at {scheme['substeps']} substeps: {d['wall_s']:.1f} s wall "
+                  f"({d['cpu_s']:.1f} s CPU) in one process, {d['wall_s_two_processes']:.1f} s "
+                  f"on two processes, one per speed (target 10 s); "
+                  f"{d['us_per_member_step']:.2f} us per run and step; peak RSS "
+                  f"{d['peak_rss_MB']:.0f} MB")
+        res["campaign"] = c = _campaign(vehicle)
+        print(f"[{contact_model}] {c['command']}: {c['wall_s']:.1f} s for {c['runs']} runs "
+              f"({c['integrator']} at {c['substeps']} substeps, {c['files_MB']:.0f} MB of files; "
+              "target 10 s)")
         res["contact_law"] = f = _contact_law_share(model, track, irr,
-                                                    d["cpu_us_per_member_step"])
+                                                    d["cpu_us_per_member_step"],
+                                                    SCHEMES["study"])
         print(f"[{contact_model}] contact law alone: {f['cpu_ns_per_wheelset_evaluation']:.0f} "
-              f"ns CPU per wheelset, 8 per step: {f['cpu_us_per_step_in_contact']:.2f} us, "
+              f"ns CPU per wheelset, {f['evaluations_per_step']:g} per step: "
+              f"{f['cpu_us_per_step_in_contact']:.2f} us, "
               f"{100 * f['share_of_step']:.0f} % of a step's {d['cpu_us_per_member_step']:.2f} "
               "us CPU (everything)")
         # 2. speed-up over solve_ivp -----------------------------------------------------------

@@ -37,6 +37,15 @@ RESULTS = HERE / "results"
 Getter = str | Callable[[dict], Any]
 
 # Headline figures per benchmark: (label, dotted JSON path or function of the JSON, unit).
+def _study_speedup(res: dict) -> float:
+    """bench_simulation: the speed-up at equal accuracy of the study's scheme (its integrator
+    at its substeps, as the default dataset ran)."""
+    d = res["default_dataset"]
+    return next(e["speedup"] for e in res["speedup"]["equal_accuracy"]
+                if (e.get("integrator", "etd2"), e["substeps"]) == (d.get("integrator", "etd2"),
+                                                                     d.get("substeps", 8)))
+
+
 # A benchmark not listed here gets its top-level numbers (see _generic_headlines).
 HEADLINES: dict[str, list[tuple[str, Getter, str]]] = {
     "bench_features": [
@@ -52,19 +61,25 @@ HEADLINES: dict[str, list[tuple[str, Getter, str]]] = {
         ("simulate the default dataset (16 runs, whole track), one process",
          "default_dataset.wall_s", "s"),
         ("  target", "default_dataset.target_wall_s", "s"),
-        ("same, two processes", "default_dataset.wall_s_two_processes", "s"),
+        ("same, two processes (one per speed)", "default_dataset.wall_s_two_processes", "s"),
+        ("same, damperml-simulate (2 workers, files written)", "linear.campaign.wall_s", "s"),
+        ("same, etd2 at 8 substeps (before), one process", "default_dataset_before.wall_s", "s"),
         ("peak memory", "default_dataset.peak_rss_MB", "MB"),
-        ("speed-up over solve_ivp (Radau) at equal accuracy, lowest",
-         lambda d: min(e["speedup"] for e in d["speedup"]["equal_accuracy"]), "x"),
+        ("speed-up over solve_ivp (Radau) at equal accuracy, the study's scheme",
+         lambda d: _study_speedup(d["linear"]), "x"),
         ("  target", "speedup.target_speedup", "x"),
         ("wall time per km of track (8 runs, 160 km/h)", "scaling_length.fit_s_per_km", "s/km"),
         ("share of a step in the contact (linear)", "linear.contact_law.share_of_step", ""),
         ("profile contact: default dataset, one process", "profile.default_dataset.wall_s", "s"),
-        ("profile contact: same, two processes", "profile.default_dataset.wall_s_two_processes",
-         "s"),
+        ("profile contact: same, two processes (one per speed)",
+         "profile.default_dataset.wall_s_two_processes", "s"),
+        ("profile contact: same, damperml-simulate (2 workers, files written)",
+         "profile.campaign.wall_s", "s"),
         ("  target", "profile.default_dataset.target_wall_s", "s"),
-        ("profile contact: speed-up over solve_ivp at equal accuracy, lowest",
-         lambda d: min(e["speedup"] for e in d["profile"]["speedup"]["equal_accuracy"]), "x"),
+        ("profile contact: same, etd2 at 8 substeps (before), one process",
+         "profile.default_dataset_before.wall_s", "s"),
+        ("profile contact: speed-up over solve_ivp at equal accuracy, the study's scheme",
+         lambda d: _study_speedup(d["profile"]), "x"),
         ("  target", "profile.speedup.target_speedup", "x"),
         ("share of a step in the contact (profile)", "profile.contact_law.share_of_step", ""),
     ],
