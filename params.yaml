@@ -274,7 +274,7 @@ simulate:
     lateral_rails: null
 features:
   kind: psd
-  version: study-v1
+  version: study-v2
   campaign: study
   sections: null
   bins:

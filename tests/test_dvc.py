@@ -122,7 +122,7 @@ def test_stages_parse_and_every_dependency_exists(stages):
         assert "--config-dir=. --config-name=params" in stage.cmd, name
     versioned = {str(o.def_path): o.persist for n in ("simulate", "features")
                  for o in stages[n].outs}
-    assert versioned == {"data/raw/study": True, "data/features/study-v1": True}
+    assert versioned == {"data/raw/study": True, "data/features/study-v2": True}
     for m in ("mlp1", "mlp2", "mlp3"):
         metrics = [str(o.def_path) for o in stages[f"train@{m}"].outs if o.metric]
         assert metrics == [f"reports/train/{m}/test_metrics.json"]
@@ -172,7 +172,7 @@ def test_train_and_evaluate_stages_compose_the_apps_config(stages, model, monkey
         ("experiment=extended", {"features.version": "extended-v2", "model.name": "mlp1_std",
                                  "split.test.seeds": [100, 101],
                                  "tracking.experiment_name": "damperml-extended"}),
-        ("experiment=paper", {"features.version": "study-v1",
+        ("experiment=paper", {"features.version": "study-v2",
                               "tracking.experiment_name": "damperml-paper"}),
         ("features=extended", {"features.version": "extended-v2", "split.test.seeds": None}),
         ("trainer.epochs=7", {"trainer.epochs": 7}),
@@ -222,7 +222,7 @@ def test_fresh_clone_resolves_the_dag_and_dry_runs_every_stage(dvc_copy):
 
     # `repro --dry` runs nothing, so each stage's inputs must already exist: stand-ins for
     # the outputs of the stages before it (empty data directories, empty metrics files).
-    for d in ("data/raw/study", "data/features/study-v1"):
+    for d in ("data/raw/study", "data/features/study-v2"):
         (dvc_copy / d).mkdir(parents=True)
     for m in ("mlp1", "mlp2", "mlp3"):
         (dvc_copy / "reports" / "train" / m).mkdir(parents=True)

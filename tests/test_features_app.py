@@ -45,7 +45,7 @@ def _raw_runs(root: Path, campaign: str, seeds=(0,)) -> None:
 def test_study_and_extended_configs_compose(tmp_path):
     study = _cfg(tmp_path)
     fc = FeatureConfig.from_mapping(OmegaConf.to_container(study.features))
-    assert (study.features.version, study.features.campaign) == ("study-v1", "study")
+    assert (study.features.version, study.features.campaign) == ("study-v2", "study")
     assert fc.n_bins == 91 and fc.bin_width_hz == 0.22 and fc.normalisation == "per_channel_max"
     assert fc.windows.length_m is None
     assert dict(OmegaConf.to_container(study.split)) == {
@@ -60,8 +60,8 @@ def test_study_and_extended_configs_compose(tmp_path):
 def test_app_builds_skips_and_refuses(tmp_path):
     _raw_runs(tmp_path, "study")
     out = build_features(_cfg(tmp_path))
-    assert out == tmp_path / "data" / "features" / "study-v1"
-    ds = load_dataset(tmp_path / "data" / "features", "study-v1")
+    assert out == tmp_path / "data" / "features" / "study-v2"
+    ds = load_dataset(tmp_path / "data" / "features", "study-v2")
     assert ds.X.shape == (4 * 6, 91, 36)
     parts = split_dataset(ds, _cfg(tmp_path).split)  # the composed DictConfig works directly
     assert {k: sorted(set(v.table["section"])) for k, v in parts.items()} == {
@@ -84,7 +84,7 @@ def test_one_campaign_as_a_list_is_the_same_dataset_and_the_manifest_config_is_k
     listed = build_features(_cfg(tmp_path, "features.campaign=[study]", "features.version=l-v1"))
     assert (one / "X.npy").read_bytes() == (listed / "X.npy").read_bytes()
     assert (one / "table.csv").read_bytes() == (listed / "table.csv").read_bytes()
-    ds = load_dataset(one.parent, "study-v1")
+    ds = load_dataset(one.parent, "study-v2")
     assert ds.content_hash == load_dataset(one.parent, "l-v1").content_hash
     # what a model trained on it carries, and what damperml-evaluate compares requests with
     assert ds.features_config == manifest_features_config(_cfg(tmp_path).features)
@@ -182,7 +182,7 @@ def test_dvc_pipeline_refers_to_real_config_and_code(tmp_path):
         for out in s["outs"]:
             (name,) = out if isinstance(out, dict) else [out]
             assert re.sub(r"\$\{([^}]+)\}", lambda m: str(lookup(m.group(1))), name) in (
-                "data/raw/study", "data/features/study-v1")
+                "data/raw/study", "data/features/study-v2")
     assert dvc["stages"]["features"]["deps"][-1] == "data/raw"  # all campaigns: may be a list
     dvc_config = (REPO / ".dvc" / "config").read_text()
     assert re.search(r"analytics\s*=\s*false", dvc_config)

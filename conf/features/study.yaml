@@ -2,7 +2,8 @@
 # 91 bins of 0.22 Hz (bin height = mean of the PSD samples in it), one matrix per run and
 # track section, every channel scaled to its maximum. See docs/features.md for the choices.
 kind: psd                  # psd (the study's) | log_psd | transmissibility
-version: study-v1          # dataset directory: ${paths.features_dir}/<version>/
+version: study-v2          # dataset directory: ${paths.features_dir}/<version>/ (v1: the runs
+                           # of etd2 at 8 substeps, before the study switched to etd3_pec at 5)
 campaign: study            # reads ${paths.raw_dir}/<campaign>/*.npz
 sections: null             # null = every section listed in each run's meta, else e.g. [1, 5]
 bins:                      # the frequency axis of every kind: PSD bins or transmissibility bands

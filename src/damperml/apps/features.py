@@ -14,7 +14,7 @@ selects them with ``campaigns: [...]`` (:func:`damperml.ml.datasets.split_datase
 
 Examples::
 
-    damperml-features                                   # study-v1 from data/raw/study
+    damperml-features                                   # study-v2 from data/raw/study
     damperml-features features=extended                 # extended-v2 from data/raw/extended
     damperml-features features.normalisation=log10_standardised features.version=study-log-v1
     damperml-features features.campaign=[diagnosis,diagnosis-test] features.version=diag-v1
