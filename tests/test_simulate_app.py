@@ -167,6 +167,9 @@ def test_noisy_runs_resumed_or_split_get_the_noise_of_the_whole_batch(tmp_path):
         noise = a - read_run(p).acc
         np.testing.assert_allclose(noise, gen.normal(0.0, 0.05, a.shape), atol=1e-12)
         assert abs(noise.std() / 0.05 - 1) < 0.02
+    batch = plan_runs(_cfg(tmp_path / "a", *noisy))[0]
+    with pytest.raises(ValueError, match="planned order"):
+        list(simulate_app.batch_noise(batch[::-1], (3, 2), 0.05))
 
 
 def test_worker_tasks_split_few_batches_and_put_the_longest_first(tmp_path):
@@ -175,7 +178,8 @@ def test_worker_tasks_split_few_batches_and_put_the_longest_first(tmp_path):
     batches = plan_runs(compose_config(root=tmp_path))
     tasks = simulate_app.worker_tasks(batches, 2)
     assert [(len(t), t[0].speed_kmh) for t in tasks] == [(4, 100.0)] * 2 + [(4, 160.0)] * 2
-    assert sorted(s.run_id for t in tasks for s in t) == sorted(s.run_id for b in batches for s in b)
+    run_ids = sorted(s.run_id for b in batches for s in b)
+    assert sorted(s.run_id for t in tasks for s in t) == run_ids
     assert simulate_app.worker_tasks(batches, 1) == batches
     many = batches * 3
     assert [t[0].speed_kmh for t in simulate_app.worker_tasks(many, 2)] == [100.0] * 3 + [160.0] * 3
@@ -203,7 +207,8 @@ def test_changed_inputs_are_an_error_unless_overwrite(tmp_path):
         ("simulate.scenarios=[]", "simulate.scenarios is empty"),
         ("simulate.fs_hz=10", (r"simulate.fs_hz = 10 Hz gives a Nyquist frequency of 5 Hz, "
                                r"not above the feature band's top 20.02 Hz")),
-        ("simulate.integrator=rk4", r"simulate.integrator = 'rk4'; expected one of \('etd2', 'etd3', 'etd3_pec'\)"),
+        ("simulate.integrator=rk4",
+         r"simulate.integrator = 'rk4'; expected one of \('etd2', 'etd3', 'etd3_pec'\)"),
     ],
 )
 def test_bad_config_names_the_parameter(tmp_path, override, message):

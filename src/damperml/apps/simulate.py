@@ -114,7 +114,7 @@ class RunSpec:
     meta: dict = field(default_factory=dict)
     member: int = 0
     """Place in the planned (seed, speed) batch: where its sensor noise sits in the batch's
-    noise stream (:func:`run_noise`), whichever runs it is simulated with."""
+    noise stream (:func:`batch_noise`), whichever runs it is simulated with."""
 
 
 def check_simulate_keys(cfg: DictConfig) -> None:
@@ -365,21 +365,35 @@ def _is_done(spec: RunSpec, overwrite: bool) -> bool:
     )
 
 
-def run_noise(spec: RunSpec, shape: tuple[int, int], std_ms2: float) -> np.ndarray:
-    """A run's sensor noise [m/s^2]: white, Gaussian, ``std_ms2``.
+def batch_noise(batch: list[RunSpec], shape: tuple[int, int],
+                std_ms2: float) -> Iterator[np.ndarray]:
+    """Each run's sensor noise [m/s^2] (white, Gaussian, ``std_ms2``), in the batch's order.
 
     One stream per (seed, speed) batch, each run's draws at its place in the planned batch
-    (``spec.member``; the draws of the runs before it are skipped): a resumed or split batch
-    gives every run the noise the whole batch would have given it (before, a resumed batch's
-    first missing run took the first run's draws), and the campaigns written before keep
-    theirs, bit for bit."""
-    gen = np.random.default_rng([spec.seed, round(spec.speed_kmh * 10), 0x401])
-    skip = spec.member * shape[0] * shape[1]
-    while skip:
-        k = min(skip, 1 << 20)
-        gen.standard_normal(k)
-        skip -= k
-    return gen.normal(0.0, std_ms2, shape)
+    (``spec.member``), the draws of planned runs missing from ``batch`` skipped: a resumed or
+    split batch gives every run the noise the whole batch would have given it (before, a
+    resumed batch's first missing run took the first run's draws), and the campaigns written
+    before keep theirs, bit for bit. A whole batch skips nothing.
+
+    Raises
+    ------
+    ValueError
+        The runs are not in their planned order.
+    """
+    first = batch[0]
+    gen = np.random.default_rng([first.seed, round(first.speed_kmh * 10), 0x401])
+    at = 0  # the member whose draws come next
+    for spec in batch:
+        if spec.member < at:
+            raise ValueError(f"batch_noise: run {spec.run_id} (member {spec.member}) comes "
+                             f"after member {at - 1}; the runs must be in their planned order")
+        skip = (spec.member - at) * shape[0] * shape[1]
+        while skip:
+            k = min(skip, 1 << 20)
+            gen.standard_normal(k)
+            skip -= k
+        yield gen.normal(0.0, std_ms2, shape)
+        at = spec.member + 1
 
 
 def worker_tasks(batches: list[list[RunSpec]], n_jobs: int) -> list[list[RunSpec]]:
@@ -389,7 +403,7 @@ def worker_tasks(batches: list[list[RunSpec]], n_jobs: int) -> list[list[RunSpec
     so that the workers finish together (the study's 2 batches on 2 workers: 4 tasks instead
     of 100 km/h's batch alone taking 1.6x as long as 160 km/h's). A part gives its runs the
     same files as the whole batch: the noise does not depend on the batch-mates
-    (:func:`run_noise`), the dynamics not at all (members do not interact)."""
+    (:func:`batch_noise`), the dynamics not at all (members do not interact)."""
     tasks = batches
     if n_jobs > 1 and 0 < len(batches) < 2 * n_jobs:
         parts = -(-2 * n_jobs // len(batches))
@@ -403,8 +417,8 @@ def simulate_and_write_batch(cfg_yaml: str, batch: list[RunSpec]) -> list[str]:
     """Simulate one batch and write its run files (runs in a worker process).
 
     Each file's meta is the planned meta (:func:`plan_runs`) plus what only the simulation
-    knows: ``s_start_m``, ``s_end_m`` (the last sample's position), ``substeps``, ``integrator`` and the
-    configuration's ``critical_speed_kmh``.
+    knows: ``s_start_m``, ``s_end_m`` (the last sample's position), ``substeps``,
+    ``integrator`` and the configuration's ``critical_speed_kmh``.
 
     Parameters
     ----------
@@ -434,9 +448,10 @@ def simulate_and_write_batch(cfg_yaml: str, batch: list[RunSpec]) -> list[str]:
         payload_kg=first.payload_kg, run_names=[spec.run_id for spec in batch],
     )
     sections = [[int(sec.number), float(sec.start_m), float(sec.end_m)] for sec in layout.sections]
+    if noise:
+        for result, n in zip(results, batch_noise(batch, results[0].acc.shape, noise)):
+            result.acc = result.acc + n
     for spec, result in zip(batch, results):
-        if noise:
-            result.acc = result.acc + run_noise(spec, result.acc.shape, noise)
         simulated = {k: result.meta[k] for k in SIMULATED_META}
         arrays = result.arrays()
         if not spec.meta["contact_outputs"]:

@@ -129,7 +129,8 @@ class RunResult:
         ``speed_kmh``, ``damper_fractions`` (:class:`damperml.scenarios.DamperFractions`),
         ``fs_hz``, ``s_start_m``, ``s_end_m`` (the last sample's carbody position),
         ``substeps``, ``integrator``, ``payload_kg``, ``sensor_noise`` and
-        ``critical_speed_kmh`` of this configuration: all deterministic, so a run file that keeps them stays reproducible.
+        ``critical_speed_kmh`` of this configuration: all deterministic, so a run file that
+        keeps them stays reproducible.
     states : ndarray (n, 52) or None
         State history, with ``keep_states`` only.
     """
