@@ -42,8 +42,7 @@ def _study_speedup(res: dict) -> float:
     at its substeps, as the default dataset ran)."""
     d = res["default_dataset"]
     return next(e["speedup"] for e in res["speedup"]["equal_accuracy"]
-                if (e.get("integrator", "etd2"), e["substeps"]) == (d.get("integrator", "etd2"),
-                                                                     d.get("substeps", 8)))
+                if (e["integrator"], e["substeps"]) == (d["integrator"], d["substeps"]))
 
 
 # A benchmark not listed here gets its top-level numbers (see _generic_headlines).

@@ -587,14 +587,15 @@ def _nl_eval(mode, x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp,
 @njit(cache=True, fastmath=True)
 def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip,
                      ivp, cp, bt, bf, bslope, n_sub, out_X, out_G, out_D, qcols, bcols, mode,
-                     patches, rail_shift, creep, scheme, G_prev, started):
+                     patches, rail_shift, creep, scheme, G_prev, first):
     """Advance the batch X (nb, 52) over R.shape[1] steps; store every n_sub-th state.
 
     ``Phi``, ``P0G``, ``P1G``, ``C3G``: every member's propagators, transposed
     (:func:`_kernel_propagators`). ``scheme``: the index in :data:`INTEGRATORS` (0 etd2,
     1 etd3, 2 etd3_pec); etd3's previous step's forces ``G_prev`` (nb, 10) carry over from
-    chunk to chunk (``started[b]`` 0: none yet, the first step extrapolates nothing). A chunk
-    starts on an output sample, where etd3_pec evaluates the state's forces anyway.
+    chunk to chunk (``first``: this chunk starts the run, whose first step has none and
+    extrapolates nothing). A chunk starts on an output sample, where etd3_pec evaluates the
+    state's forces anyway.
 
     ``out_X[b, j]`` receives the state after step ``(j + 1) n_sub``; ``out_G[b, j]`` the forces
     at the state before step ``j n_sub`` (the previous output sample: evaluated by the step
@@ -641,8 +642,7 @@ def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs,
                         for side in range(2):
                             for f in range(8):
                                 out_D[b, j, i, side, f] = det[i, side, f]
-            if scheme != 0 and started[b] == 0:
-                started[b] = 1
+            if scheme != 0 and first and k == 0:
                 for c in range(ng):
                     gm[c] = g0[c]
             # predictor; column form (axpy over the rows): vectorises; phi, p0g are transposed
@@ -951,7 +951,6 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
     out_D = np.zeros((nb, n_out, 4, 2, 8)) if profile_mode else None
     scheme = INTEGRATORS.index(grid.integrator)
     G_prev = np.zeros((nb, 10))
-    started = np.zeros(nb, dtype=np.int64)
     k_done = 0
     chunk = CHUNK_STEPS - CHUNK_STEPS % substeps
     while k_done < n_steps:
@@ -982,7 +981,7 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
                          mats.Qx_all, mats.Jbs, iy, ivy, ip, ivp, mats.cps, mats.bump_table_m,
                          mats.bump_table_N, mats.bump_slope, substeps, buf, g_buf, d_buf,
                          mats.qcols, mats.bcols, mats.mode, mats.patches, mats.rail_shift,
-                         mats.creep, scheme, G_prev, started)
+                         mats.creep, scheme, G_prev, k_done == 0)
         out_X[:, o0:o0 + n_chunk_out] = buf
         out_G[:, o0 - 1:o0 - 1 + n_chunk_out] = g_buf
         if profile_mode:
@@ -1056,7 +1055,8 @@ def simulate_batch(
     integrator : {"etd2", "etd3", "etd3_pec"}
         Scheme for the nonlinear forces (:data:`INTEGRATORS`): ``etd3`` at 4 substeps and
         ``etd3_pec`` at 5 are more accurate than ``etd2`` at 8, at 0.5x and 0.4x its force
-        evaluations (docs/vehicle.md).    payload_kg : float
+        evaluations (docs/vehicle.md).
+    payload_kg : float
         Extra carbody mass [kg] (>= 0; 0 = the benchmark's empty coach). Payload and speed
         variation across runs are the simulate app's (``simulate.payload_variation``,
         ``simulate.speed_sampling``).
@@ -1335,7 +1335,7 @@ def _relax(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.ndarray, x0: 
                      jbs, iy, ivy, ip, ivp, np.ascontiguousarray(cp[None]), bt, bf,
                      float((bf[-1] - bf[-2]) / (bt[-1] - bt[-2])), n, out, np.zeros((1, 1, 10)),
                      np.zeros((1, 1 if mode == 1 else 0, 4, 2, 8)), qcols, bcols, mode, patches,
-                     rail_shift, creep, 0, np.zeros((1, 10)), np.zeros(1, dtype=np.int64))
+                     rail_shift, creep, 0, np.zeros((1, 10)), True)
     return X[0]
 
 
