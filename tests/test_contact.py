@@ -90,7 +90,7 @@ def test_gravitational_stiffness():
 def test_bad_contact_config():
     with pytest.raises(ValueError, match="conicity"):
         ContactParameters(conicity=0.0)
-    with pytest.raises(ValueError, match="unknown keys"):
+    with pytest.raises(ValueError, match=r"contact: unknown key\(s\) \['conicty'\]"):
         ContactParameters.from_config({"conicty": 0.2})
 
 

@@ -449,12 +449,14 @@ def test_bad_spectrum_parameters_name_the_parameter():
         GermanSpectrum(omega_r=0.0)
     cfg = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "irregularity" / "german_high.yaml"))
     cfg["spectrum"]["a_alignment_m_rad"] = -2.0
-    with pytest.raises(ValueError, match=r"a_alignment = -2\.0"):
+    # from a config, the key is named with its path (damperml.schema)
+    with pytest.raises(ValueError, match=r"irregularity\.spectrum\.a_alignment_m_rad = -2\.0: "
+                                         r"must be >= 0 \[m rad\]"):
         TrackIrregularities.from_config(cfg)
     # the old fixed harmonic count is refused with the key that replaced it
     cfg = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "irregularity" / "german_high.yaml"))
     cfg["n_harmonics"] = 200
-    with pytest.raises(ValueError, match=r"unknown keys \['n_harmonics'\].*harmonics_per_decade"):
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['n_harmonics'\].*harmonics_per_decade"):
         TrackIrregularities.from_config(cfg)
 
 

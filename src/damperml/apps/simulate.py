@@ -53,12 +53,13 @@ import damperml
 from damperml.apps import CONF_DIR
 from damperml.apps.interrupts import HANDLED_SIGNALS, Interrupted, handle_interrupts
 from damperml.apps.usage import APP_GROUPS, register_usage_resolver
-from damperml.config_keys import GROUP_KEYS, check_groups
+from damperml.config_keys import check_groups
 from damperml.io import remove_stale_temp_files
 from damperml.runs import read_run_meta, run_input_hash, write_run
 from damperml.scenarios import Scenario, scenarios_from_config
 from damperml.sim.contact import contact_input_digest
-from damperml.sim.irregularity import IRREGULARITY_KEYS, load_irregularities
+from damperml.schema import IRREGULARITY, SIMULATE, validate
+from damperml.sim.irregularity import load_irregularities
 from damperml.sim.simulation import INTEGRATORS, critical_speed_kmh, simulate_batch
 from damperml.sim.track import load_track
 from damperml.sim.vehicle import CoachModel
@@ -85,15 +86,16 @@ STOP_POLL_S = 0.1
 WORKER_STOP_GRACE_S = 1.0
 """Time [s] a worker gets to exit after SIGTERM before it is killed (interrupted campaign)."""
 
-SIMULATE_KEYS = GROUP_KEYS["simulate"]
-"""Keys of the ``simulate`` group (``conf/simulate/study.yaml``) and, for a mapping value,
-its keys (:data:`damperml.config_keys.GROUP_KEYS`); anything else is a typo that would be
-silently ignored (``sensor_nosie``)."""
+SIMULATE_KEYS = SIMULATE
+"""Schema of the ``simulate`` group (``conf/simulate/study.yaml``; :data:`damperml.schema.SIMULATE`,
+a mapping of its keys); anything else is a typo that would be silently ignored
+(``sensor_nosie``)."""
 
-IRREGULARITY_SCHEMA = dict.fromkeys((*IRREGULARITY_KEYS, "spectrum", "seed", "name"))
-"""Keys of the ``irregularity`` group: what :meth:`Irregularities.from_config
-<damperml.sim.irregularity.Irregularities.from_config>` reads (checked there too, but only
-inside a worker, after other batches ran)."""
+IRREGULARITY_SCHEMA = IRREGULARITY
+"""Schema of the ``irregularity`` group (:data:`damperml.schema.IRREGULARITY`), checked when
+the app starts: :meth:`TrackIrregularities.from_config
+<damperml.sim.irregularity.TrackIrregularities.from_config>` checks it too, but only inside a
+worker, after other batches ran."""
 
 SIMULATED_META: tuple[str, ...] = ("s_start_m", "s_end_m", "substeps", "integrator",
                                    "critical_speed_kmh")
@@ -125,7 +127,7 @@ def check_simulate_keys(cfg: DictConfig) -> None:
     :data:`damperml.apps.usage.APP_GROUPS` ``["simulate"]``, checked by
     :func:`damperml.config_keys.check_groups`.
     """
-    check_groups(cfg, APP_GROUPS["simulate"], {"irregularity": IRREGULARITY_SCHEMA})
+    check_groups(cfg, APP_GROUPS["simulate"])
 
 
 def campaign_irregularity(cfg: DictConfig) -> dict:
@@ -153,10 +155,7 @@ def campaign_irregularity(cfg: DictConfig) -> dict:
     base = OmegaConf.to_container(cfg.irregularity, resolve=True)
     node = cfg.simulate.get("irregularity")
     replaced = {} if node is None else OmegaConf.to_container(node, resolve=True)
-    unknown = sorted(set(replaced) - set(IRREGULARITY_KEYS))
-    if unknown:
-        raise ValueError(f"simulate.irregularity: unknown keys {unknown}; "
-                         f"known: {list(IRREGULARITY_KEYS)}")
+    validate(replaced, SIMULATE["irregularity"], "simulate.irregularity")
     return {**base, **{k: v for k, v in replaced.items() if v is not None}}
 
 

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from numba import njit  # compiles the per-step contact law used by the integrator
 
+from damperml.schema import CONTACT, PROFILE_CONTACT_KEYS, validate
 from damperml.sim.fastsim import fastsim_kernel
 from damperml.sim.fastsim import kalker_coefficients as kalker_table_coefficients
 
@@ -113,39 +114,24 @@ class ContactParameters:
     flange_blend_m: float = 1.0e-3
 
     def __post_init__(self) -> None:
-        for name in ("conicity", "friction_coefficient", "flangeway_clearance_m",
-                     "flange_stiffness_N_m", "shear_modulus_Pa", "semi_axis_a_ref_m",
-                     "semi_axis_b_ref_m", "reference_load_N", "kalker_c11", "kalker_c22",
-                     "flange_blend_m"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"contact.{name} = {value!r} must be a finite number > 0")
+        # the constraints of vehicle.contact (damperml.schema.CONTACT), for a direct call too
+        CONTACT.check_values(self.__dict__, "contact")
 
     @classmethod
     def from_config(cls, cfg: Mapping) -> ContactParameters:
-        """Build from the ``contact`` mapping; unknown keys other than documented extras fail.
+        """Build from the ``contact`` mapping, checked against :data:`damperml.schema.CONTACT`.
 
-        ``model`` (:data:`CONTACT_MODELS`) and, for ``model: profile``, the keys of
-        :data:`PROFILE_KEYS` are read by :class:`damperml.sim.vehicle.CoachModel`.
+        ``model`` (:data:`CONTACT_MODELS`, absent: ``linear``) and, for ``model: profile``,
+        the keys of :data:`PROFILE_KEYS` are read by :class:`damperml.sim.vehicle.CoachModel`.
+
+        Raises
+        ------
+        damperml.schema.ConfigError
+            A ValueError naming an unknown or missing key, or a bad value, with its path
+            (``contact.conicity = -0.2: must be > 0 [-]``).
         """
-        cfg = dict(cfg)
-        extras = {"youngs_modulus_Pa", "poisson_ratio", "saturation", "model", *PROFILE_KEYS}
-        known = set(cls.__dataclass_fields__)
-        unknown = set(cfg) - known - extras
-        if unknown:
-            raise ValueError(f"contact config: unknown keys {sorted(unknown)}")
-        model = cfg.get("model", "linear")
-        if model not in CONTACT_MODELS:
-            raise ValueError(f"contact.model = {model!r}; expected one of {CONTACT_MODELS}")
-        if model == "profile":
-            missing = [k for k in PROFILE_KEYS if k not in cfg]
-            if missing:
-                raise ValueError(f"contact.model = 'profile' needs contact.{missing}")
-        if cfg.get("saturation", "shen_hedrick_elkins") != "shen_hedrick_elkins":
-            raise ValueError(
-                f"contact.saturation = {cfg['saturation']!r}; only 'shen_hedrick_elkins' exists"
-            )
-        return cls(**{k: float(v) for k, v in cfg.items() if k in known})
+        validate(cfg, CONTACT, "contact")
+        return cls(**{k: float(cfg[k]) for k in cls.__dataclass_fields__})
 
 
 def kalker_coefficients(params: ContactParameters, wheel_load_N: float) -> tuple[float, float, float]:
@@ -301,8 +287,7 @@ def wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, speed_m_s, f1
 CONTACT_MODELS = ("linear", "profile")
 """``contact.model``: the linear law above (default) or the real-profile contact."""
 
-PROFILE_KEYS = ("profiles", "rail_lateral_stiffness_N_m", "linearisation_amplitude_m",
-                "table_y_max_m", "table_step_m", "creep_table_nodes", "fastsim_grid")
+PROFILE_KEYS = PROFILE_CONTACT_KEYS
 """Keys of ``contact`` read in profile mode (``conf/vehicle/manchester_coach_profile.yaml``)."""
 
 CREEP_TABLE_T_MAX = 0.99

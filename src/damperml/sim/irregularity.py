@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from damperml.io import load_config_group, to_plain
+from damperml.schema import IRREGULARITY, IRREGULARITY_SYNTHESIS, SPECTRUM, validate
 from damperml.sim.track import TrackLayout, load_track
 
 __all__ = [
@@ -196,7 +197,7 @@ class GermanSpectrum:
     @classmethod
     def from_config(cls, cfg: Mapping) -> GermanSpectrum:
         """Build from the ``spectrum`` node of ``conf/irregularity/*.yaml``."""
-        cfg = dict(to_plain(cfg))
+        cfg = dict(to_plain(validate(cfg, SPECTRUM, "irregularity.spectrum")))
         known = {
             "a_vertical_m_rad": "a_vertical",
             "a_alignment_m_rad": "a_alignment",
@@ -207,9 +208,6 @@ class GermanSpectrum:
             "half_gauge_m": "half_gauge_m",
             "name": "name",
         }
-        unknown = sorted(set(cfg) - set(known) - {"type"})
-        if unknown:
-            raise ValueError(f"spectrum config: unknown keys {unknown}; known: {sorted(known)}")
         kwargs = {known[k]: (v if k == "name" else float(v)) for k, v in cfg.items() if k in known}
         return cls(**kwargs)
 
@@ -224,10 +222,9 @@ SPACINGS = ("log_jitter", "log", "uniform")
 LATERAL_RAILS = ("independent", "common")
 
 
-IRREGULARITY_KEYS: tuple[str, ...] = (
-    "harmonics_per_decade", "wavelength_min_m", "wavelength_max_m", "spacing", "lateral_rails",
-)
-"""Synthesis keys of an ``irregularity`` config besides ``spectrum``, ``seed`` and ``name``."""
+IRREGULARITY_KEYS: tuple[str, ...] = tuple(IRREGULARITY_SYNTHESIS)
+"""Synthesis keys of an ``irregularity`` config besides ``spectrum``, ``seed`` and ``name``
+(:data:`damperml.schema.IRREGULARITY_SYNTHESIS`)."""
 
 
 class TrackIrregularities:
@@ -378,22 +375,12 @@ class TrackIrregularities:
 
         Raises
         ------
-        ValueError
-            No ``spectrum``, or an unknown key (``n_harmonics`` is now
-            ``harmonics_per_decade``).
+        damperml.schema.ConfigError
+            A ValueError: no ``spectrum``, an unknown key (``n_harmonics`` is now
+            ``harmonics_per_decade``) or a value :data:`damperml.schema.IRREGULARITY` refuses,
+            named with its path (``irregularity.spacing``).
         """
-        cfg = dict(to_plain(cfg))
-        if "spectrum" not in cfg:
-            raise ValueError(f"irregularity config: missing 'spectrum' (keys: {sorted(cfg)})")
-        known = set(IRREGULARITY_KEYS) | {"spectrum", "seed", "name"}
-        unknown = sorted(set(cfg) - known)
-        if unknown:
-            hint = ("; the harmonic count is set per decade of wavelength "
-                    "(harmonics_per_decade: 87 gives 200 over 5-1000 m)"
-                    if "n_harmonics" in unknown else "")
-            raise ValueError(
-                f"irregularity config: unknown keys {unknown}; known: {sorted(known)}{hint}"
-            )
+        cfg = dict(to_plain(validate(cfg, IRREGULARITY, "irregularity")))
         kwargs = {k: cfg[k] for k in IRREGULARITY_KEYS if k in cfg}
         for k in ("harmonics_per_decade", "wavelength_min_m", "wavelength_max_m"):
             if k in kwargs:

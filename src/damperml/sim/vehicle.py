@@ -34,6 +34,7 @@ import numpy as np
 from damperml.channels import CHANNELS
 from damperml.io import load_config_group, to_plain
 from damperml.scenarios import DAMPERS, DamperFractions
+from damperml.schema import VEHICLE, validate
 from damperml.sim.contact import (
     ContactParameters,
     ProfileContact,
@@ -147,16 +148,12 @@ class Body:
 
 
 def _cfg_get(cfg: Mapping, *keys: str) -> float:
+    """The number at ``cfg[keys[0]][keys[1]]...``: present and finite, as :data:`VEHICLE`
+    guarantees (checked at the top of :class:`CoachModel`)."""
     node: Any = cfg
     for k in keys:
-        try:
-            node = node[k]
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"vehicle config: missing {'.'.join(keys)}") from err
-    value = float(node)
-    if not np.isfinite(value):
-        raise ValueError(f"vehicle config: {'.'.join(keys)} = {node!r} is not finite")
-    return value
+        node = node[k]
+    return float(node)
 
 
 @dataclass
@@ -231,9 +228,9 @@ class CoachModel:
 
     def __init__(self, params: Mapping, damper_fractions: Any = None) -> None:
         self.params = to_plain(params)
-        p = self.params
+        p = validate(self.params, VEHICLE, "vehicle")  # every key read below (damperml.schema)
         self.damper_fractions = np.array(DamperFractions(damper_fractions))
-        self.g = float(p.get("gravity_m_s2", 9.81))
+        self.g = float(p["gravity_m_s2"])
         g = self.g
         self.contact = ContactParameters.from_config(p["contact"])
         geo = lambda k: _cfg_get(p, "geometry", k)
