@@ -328,9 +328,10 @@ def test_study_split_has_no_section_leak(dataset_dir):
         split_dataset(ds, {"train": {"sections": [1, 5]}, "test": {"sections": [5]}})
     with pytest.raises(ValueError, match="selects no sample"):
         split_dataset(ds, {"train": {"sections": [1]}, "test": {"sections": [5], "seeds": [100]}})
-    with pytest.raises(ValueError, match="unknown keys"):
+    with pytest.raises(ValueError, match=r"split\.train: unknown key\(s\) \['seed'\]"):
         split_dataset(ds, {"train": {"sections": [1], "seed": [0]}})
-    with pytest.raises(ValueError, match="sections = \\[\\]; expected a non-empty list"):
+    with pytest.raises(ValueError, match=r"split\.train\.sections = \[\]: must be a list of one "
+                                         r"or more values each an integer or null"):
         split_dataset(ds, {"train": {"sections": []}})
 
 

@@ -188,7 +188,7 @@ def test_bad_inputs_raise():
         binned_psd(np.zeros(1000), 30.0)
     with pytest.raises(ValueError, match="NaN"):
         binned_psd(np.full(1000, np.nan), FS)
-    with pytest.raises(ValueError, match="unknown keys"):
+    with pytest.raises(ValueError, match=r"features: unknown key\(s\) \['normalization'\]"):
         FeatureConfig.from_mapping({"normalization": "per_channel_max"})
     with pytest.raises(ValueError, match="normalisation"):
         FeatureConfig.from_mapping({"normalisation": "max"})

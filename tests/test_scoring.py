@@ -1,5 +1,7 @@
 """Scoring against the study's own Tab. 7-9 (section 8 of the damper study)."""
 
+import warnings
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -56,21 +58,21 @@ def test_study_tables_reproduced(net):
     assert report.scenarios["result"].tolist() == preds
     # accuracy = share of Match tags over the scenarios (section 8)
     acc = 100.0 * tags.count("Match") / len(tags)
-    assert report.metrics["scenario_accuracy"] * 100 == pytest.approx(acc)
-    assert report.metrics["accuracy"] * 100 == pytest.approx(acc)
+    assert report.metrics["cell_accuracy"] * 100 == pytest.approx(acc)
+    assert report.metrics["window_accuracy"] * 100 == pytest.approx(acc)
     md = report.markdown()
     assert f"Accuracy: {acc:.1f}%" in md and "Sc4 (2)" in md
     if net == "mlp3":
         # Tab. 9 prints 37.5 % but its own cells hold 4 Match of 8 (Sc3, Sc6, Sc7, Sc8) = 50 %:
         # the printed figure is inconsistent with the table (see docs/models.md).
-        assert report.metrics["scenario_accuracy"] == pytest.approx(0.5)
-        assert report.metrics["scenario_accuracy"] * 100 != pytest.approx(printed_acc)
+        assert report.metrics["cell_accuracy"] == pytest.approx(0.5)
+        assert report.metrics["cell_accuracy"] * 100 != pytest.approx(printed_acc)
         # ...while its prose holds: three false alarms on the healthy Sc1, Sc2, Sc5, none missed
         healthy = report.scenarios[report.scenarios["category"] == 0]
         assert healthy["tag"].tolist() == ["Overest."] * 3
-        assert report.metrics["scenario_n_underest"] == 0
+        assert report.metrics["underestimated_cells"] == 0
     else:  # the accuracy printed under Tab. 7 and Tab. 8
-        assert report.metrics["scenario_accuracy"] * 100 == pytest.approx(printed_acc)
+        assert report.metrics["cell_accuracy"] * 100 == pytest.approx(printed_acc)
 
 
 def test_study_tables_with_majority_vote_and_two_speeds():
@@ -90,12 +92,12 @@ def test_study_tables_with_majority_vote_and_two_speeds():
     assert len(scen) == 16 and set(scen["speed_kmh"]) == {100.0, 160.0}
     for speed in (100.0, 160.0):
         assert scen[scen["speed_kmh"] == speed]["tag"].tolist() == tags
-    assert report.metrics["scenario_accuracy"] == pytest.approx(0.625)
+    assert report.metrics["cell_accuracy"] == pytest.approx(0.625)
     # speeds combined: 6 samples per scenario, still 4 of 6 agree -> the study's 8 cells
     assert report.combined["tag"].tolist() == tags
-    assert report.metrics["combined_scenario_accuracy"] == pytest.approx(0.625)
+    assert report.metrics["combined_accuracy"] == pytest.approx(0.625)
     assert "All speeds combined" in report.markdown()
-    assert report.metrics["n_samples"] == 48
+    assert report.metrics["n_windows"] == 48
     assert "@ 160 km/h" in scoring.table_markdown(scen)
 
 
@@ -247,7 +249,9 @@ def test_headline_metrics_are_the_named_keys_and_match_the_tables():
     assert head["underestimated_combined_cells"] == tags.count("Underest.")
     # one run per scenario and speed here: 16 passages, each of two windows of section 5
     assert head["n_passages"] == 16 and head["n_sections"] == 16 and head["n_windows"] == 32
-    assert report.metrics["scenario_accuracy"] == head["cell_accuracy"]  # the study's name
+    with warnings.catch_warnings():  # the study's name, a deprecated alias (test_metric_aliases)
+        warnings.simplefilter("ignore", FutureWarning)
+        assert report.metrics["scenario_accuracy"] == head["cell_accuracy"]
 
 
 def test_levels_without_section_or_run_columns_are_empty_not_wrong():

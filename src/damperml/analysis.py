@@ -40,6 +40,7 @@ from scipy.optimize import linear_sum_assignment
 from damperml.channels import CHANNELS, WHEELS
 from damperml.io import atomic_savefig, atomic_write, to_plain
 from damperml.ml.features import FeatureConfig, binned_psd, welch_psd
+from damperml.schema import ANALYSIS, Node, validate
 from damperml.sim.irregularity import load_irregularities
 from damperml.sim.simulation import RunResult, simulate_batch
 from damperml.sim.track import TrackLayout, load_track
@@ -797,18 +798,15 @@ def modes_comparison(model: Any, speed_kmh: float, fault: Any = PAPER_FAULT,
 # --------------------------------------------------------------------------------------------
 
 STUDY_SETTINGS: dict[str, frozenset[str] | None] = {
-    "fault": None,
-    "s_curve": frozenset({"track", "speed_kmh", "lead_in_m", "flange_angle_deg", "mu"}),
-    "psd": frozenset({"track", "speeds_kmh", "sections", "channels", "max_length_m"}),
-    "modes": frozenset({"speed_kmh"}),
+    name: frozenset(spec) if isinstance(spec, Node) else None for name, spec in ANALYSIS.items()
 }
 """Keys of the ``analysis`` group (``conf/analysis/study.yaml``) that :func:`save_study_figures`
-reads, per analysis (None: a free mapping, the fault's damper fractions). The values live in
-``conf/`` only."""
+reads, per analysis (None: a free mapping, the fault's damper fractions), from its schema
+:data:`damperml.schema.ANALYSIS`. The values live in ``conf/`` only."""
 
 
 def study_settings(cfg: Mapping) -> dict[str, Any]:
-    """The ``analysis`` group of a composed config, checked against :data:`STUDY_SETTINGS`.
+    """The ``analysis`` group of a composed config, checked against :data:`damperml.schema.ANALYSIS`.
 
     Parameters
     ----------
@@ -824,22 +822,12 @@ def study_settings(cfg: Mapping) -> dict[str, Any]:
     Raises
     ------
     ValueError
-        No ``analysis`` node, or a missing or unknown key (named in the message).
+        No ``analysis`` node; or (:class:`damperml.schema.ConfigError`) an unknown or missing
+        key or a bad value, named with its path (``analysis.s_curve.speed_kmh``).
     """
     if "analysis" not in cfg:
         raise ValueError("cfg has no analysis group: compose the config with +analysis=study")
-    settings = to_plain(cfg["analysis"])
-    missing = sorted(set(STUDY_SETTINGS) - set(settings))
-    unknown = sorted(set(settings) - set(STUDY_SETTINGS))
-    for name, keys in STUDY_SETTINGS.items():
-        if keys is None or name not in settings:
-            continue
-        missing += [f"{name}.{k}" for k in sorted(keys - set(settings[name]))]
-        unknown += [f"{name}.{k}" for k in sorted(set(settings[name]) - keys)]
-    if missing or unknown:
-        raise ValueError(f"analysis config: missing keys {missing}, unknown keys {unknown}; "
-                         "see conf/analysis/study.yaml")
-    return settings
+    return to_plain(validate(cfg["analysis"], ANALYSIS, "analysis"))
 
 
 def _atomic_csv(df: pd.DataFrame, path: Any) -> None:

@@ -21,7 +21,7 @@ from typing import Any, Self
 import numpy as np
 
 from damperml.channels import WHEELS
-from damperml.config_keys import check_keys
+from damperml.schema import SCENARIO, validate
 
 __all__ = [
     "CATEGORY_LABELS",
@@ -50,8 +50,9 @@ CATEGORY_LABELS: dict[int, str] = {
 N_CATEGORIES: int = len(CATEGORY_LABELS)
 """Number of condition categories: the classes of every classifier and scorer."""
 
-SCENARIO_KEYS: tuple[str, ...] = ("faults", "category", "description")
-"""Keys of one scenario of the ``scenarios`` group (``conf/scenarios/study.yaml``)."""
+SCENARIO_KEYS: tuple[str, ...] = tuple(SCENARIO)
+"""Keys of one scenario of the ``scenarios`` group (``conf/scenarios/study.yaml``;
+:data:`damperml.schema.SCENARIO`)."""
 
 FRACTION_RANGE: tuple[float, float] = (0.0, 1.5)
 """Allowed damping fraction of ``c_nom`` (a stiffened damper up to 150 % is allowed)."""
@@ -225,7 +226,7 @@ def scenarios_from_config(cfg: Mapping[str, Mapping]) -> dict[str, Scenario]:
         if not isinstance(spec, Mapping):
             raise ValueError(f"scenario {str(name)!r} = {spec!r} is not a mapping with keys "
                              f"{list(SCENARIO_KEYS)}")
-        check_keys(spec, dict.fromkeys(SCENARIO_KEYS), f"scenarios.{name}")
+        validate(spec, SCENARIO, f"scenarios.{name}")
         spec = dict(spec)
         out[str(name)] = Scenario(
             name=str(name),

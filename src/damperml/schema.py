@@ -362,8 +362,9 @@ class Node(MappingABC):
 
     def check_values(self, node: MappingABC, path: str) -> None:
         """Check the constraints of the keys present (not unknown or missing keys)."""
+        present = set(map(str, node))
         for key, spec in self.keys_.items():
-            if key in node:
+            if key in present:
                 _check_value(spec, _get(node, key), f"{path}.{key}")
 
     def check(self, node: Any, path: str) -> None:
@@ -377,12 +378,14 @@ class Node(MappingABC):
             Its full dotted name, for the message (``vehicle.primary``).
         """
         if not isinstance(node, MappingABC):
-            raise ConfigError(f"{path} = {_plain(node)!r}: must be a mapping")
+            raise ConfigError(f"{path} = {_plain(node)!r}: must be a mapping"
+                              + (" or null" if self.nullable else ""))
         self.check_unknown(node, path)
         self.check_values(node, path)
         for rule in self.rules:  # before the missing keys: it says why they are needed
             rule.check(node, path)
-        missing = [k for k, spec in self.keys_.items() if not spec.optional and k not in node]
+        present = set(map(str, node))  # `in` is False for a DictConfig's ??? value
+        missing = [k for k, spec in self.keys_.items() if not spec.optional and k not in present]
         if missing:
             raise ConfigError(f"{path}: missing key(s) {missing}")
 
@@ -407,7 +410,8 @@ class Entries:
 
     def check(self, node: Any, path: str) -> None:
         if not isinstance(node, MappingABC):
-            raise ConfigError(f"{path} = {_plain(node)!r}: must be a mapping")
+            raise ConfigError(f"{path} = {_plain(node)!r}: must be a mapping"
+                              + (" or null" if self.nullable else ""))
         for key in node:
             if self.name is not None:
                 self.name.check(key, f"{path} name {key!r}")
@@ -699,7 +703,8 @@ ANALYSIS = Node({
 :func:`damperml.analysis.save_study_figures`)."""
 
 ROBUSTNESS = Node({
-    "model_uri": Key(str), "experiment": Key(str), "detector": Key(bool),
+    "model_uri": Key(str, nullable=True),  # null: apps.robustness says how to name one
+    "experiment": Key(str), "detector": Key(bool),
     "detector_sections": Key(_INTS), "output_dir": Key(str),
     "select": Key(_STRS, nullable=True),
     "base": Key(Array(str, min_length=0)),

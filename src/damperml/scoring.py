@@ -33,6 +33,7 @@ Sections and passages combine their windows by averaged class probabilities (or 
 from __future__ import annotations
 
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -45,11 +46,13 @@ __all__ = [
     "COMBINE_METHODS",
     "HEADLINE_METRICS",
     "LEVELS",
+    "METRIC_ALIASES",
     "MATCH",
     "OVEREST",
     "TAGS",
     "UNDEREST",
     "CostWeights",
+    "Metrics",
     "ScoreReport",
     "balanced_accuracy",
     "combine_assessments",
@@ -90,6 +93,49 @@ HEADLINE_METRICS: tuple[str, ...] = (
 other tools read. ``cell_*`` and ``*_cells`` count the scenario-speed cells of the Tab. 7-9
 table, ``combined_*`` its cells with all speeds combined (one per scenario), ``cost_score``
 is the mean cost per window (:class:`CostWeights`)."""
+
+
+METRIC_ALIASES: dict[str, str] = {
+    "n_samples": "n_windows",
+    "accuracy": "window_accuracy",
+    "n_scenario_rows": "n_cells",
+    "scenario_accuracy": "cell_accuracy",
+    "scenario_n_overest": "overestimated_cells",
+    "scenario_n_underest": "underestimated_cells",
+    "combined_scenario_accuracy": "combined_accuracy",
+    "combined_scenario_n_overest": "overestimated_combined_cells",
+    "combined_scenario_n_underest": "underestimated_combined_cells",
+}
+"""Deprecated metric name -> the :data:`HEADLINE_METRICS` name of the same value. Reports and
+runs still carry both (runs logged before keep being comparable); reading an old name from
+:attr:`ScoreReport.metrics` warns once per name."""
+
+_WARNED_ALIASES: set[str] = set()
+"""The aliases already warned about in this process (one FutureWarning each)."""
+
+
+class Metrics(dict):
+    """The metrics of a :class:`ScoreReport`: a dict that warns when a deprecated name is read.
+
+    Reading ``metrics["accuracy"]`` (or ``.get``) gives the value of ``window_accuracy`` and,
+    the first time in the process, a ``FutureWarning`` naming the new key
+    (:data:`METRIC_ALIASES`); iterating, copying and logging the dict do not warn.
+    """
+
+    def __getitem__(self, key: str) -> float:
+        _warn_alias(key)
+        return super().__getitem__(key)
+
+    def get(self, key: str, default: float | None = None) -> float | None:
+        _warn_alias(key)
+        return super().get(key, default)
+
+
+def _warn_alias(key: str) -> None:
+    if key in METRIC_ALIASES and key not in _WARNED_ALIASES:
+        _WARNED_ALIASES.add(key)
+        warnings.warn(f"scoring metric {key!r} is deprecated: read {METRIC_ALIASES[key]!r} "
+                      "(the same value)", FutureWarning, stacklevel=3)
 
 
 def _as_labels(y, name: str) -> np.ndarray:
@@ -442,15 +488,13 @@ class ScoreReport:
     sections : pandas.DataFrame
         The section level: one row per track section of each passage, its windows combined;
         empty when the table has no ``section`` column.
-    metrics : dict of str to float
-        :data:`HEADLINE_METRICS` and the study's names: ``accuracy`` (= ``window_accuracy``),
-        ``n_samples`` (= ``n_windows``), ``n_match``, ``n_overest``, ``n_underest``,
+    metrics : Metrics (dict of str to float)
+        :data:`HEADLINE_METRICS` and ``n_match``, ``n_overest``, ``n_underest``,
         ``balanced_accuracy``, ``cost_score`` (mean per-window cost, lower is better),
-        ``passage_cost_score`` (mean per-passage cost), ``scenario_accuracy``
-        (= ``cell_accuracy``, the study's accuracy), ``scenario_n_overest``,
-        ``scenario_n_underest``, ``n_scenario_rows``, ``combined_scenario_accuracy``
-        (= ``combined_accuracy``), ``combined_scenario_n_overest``,
-        ``combined_scenario_n_underest``, ``section_n_overest``, ``section_n_underest``.
+        ``passage_cost_score`` (mean per-passage cost), ``section_n_overest``,
+        ``section_n_underest``; and the deprecated names of :data:`METRIC_ALIASES`
+        (``accuracy`` = ``window_accuracy``, ``scenario_accuracy`` = ``cell_accuracy``...),
+        which warn when read.
     """
 
     sample_tags: np.ndarray
@@ -515,7 +559,7 @@ class ScoreReport:
             + combined
             + "\nDecision levels (a passage = all windows of one run, probabilities averaged):"
             "\n\n" + "\n".join(rows) + "\n"
-            + f"\nSamples: {int(m['n_samples'])}, sample accuracy {100 * m['accuracy']:.1f}%, "
+            + f"\nSamples: {int(m['n_windows'])}, sample accuracy {100 * m['window_accuracy']:.1f}%, "
             f"balanced accuracy {100 * m['balanced_accuracy']:.1f}%, "
             f"{int(m['n_underest'])} underestimated, {int(m['n_overest'])} overestimated, "
             f"cost score {m['cost_score']:.3f} per window.\n"
@@ -608,21 +652,14 @@ def score(
         "underestimated_combined_cells": comb["n_underest"],
         "overestimated_combined_cells": comb["n_overest"],
         "cost_score": float(np.mean(weights.cost(y_true, p))) if n else float("nan"),
-        # the study's names (section 8), kept for the tools and runs that use them
-        "n_samples": float(n),
-        "accuracy": window_accuracy,
+        # the study's names (section 8)
         "n_match": float(counts[MATCH]),
         "n_overest": float(counts[OVEREST]),
         "n_underest": float(counts[UNDEREST]),
         "balanced_accuracy": balanced_accuracy(y_true, p),
-        "n_scenario_rows": cells["n"],
-        "scenario_accuracy": cells["accuracy"],
-        "scenario_n_overest": cells["n_overest"],
-        "scenario_n_underest": cells["n_underest"],
-        "combined_scenario_accuracy": comb["accuracy"],
-        "combined_scenario_n_overest": comb["n_overest"],
-        "combined_scenario_n_underest": comb["n_underest"],
     }
+    # the old names, still logged with the runs (read them and a FutureWarning names the new)
+    metrics = Metrics({**metrics, **{old: metrics[new] for old, new in METRIC_ALIASES.items()}})
     return ScoreReport(
         sample_tags=tags,
         scenarios=scen,

@@ -159,7 +159,7 @@ def main(cfg: DictConfig) -> float:
     """Hydra entry point; returns the sample accuracy (SIGINT/SIGTERM end it with one line)."""
     log.debug("config:\n%s", OmegaConf.to_yaml(cfg))
     with handle_interrupts("damperml-detect"):
-        return float(detect(cfg)["report"].metrics["accuracy"])
+        return float(detect(cfg)["report"].metrics["window_accuracy"])
 
 
 if __name__ == "__main__":

@@ -353,7 +353,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 def main(cfg: DictConfig) -> float:
     """Hydra entry point; returns the sample (window) accuracy (SIGINT/SIGTERM: one line)."""
     with handle_interrupts("damperml-evaluate"):
-        return float(evaluate(cfg)["report"].metrics["accuracy"])
+        return float(evaluate(cfg)["report"].metrics["window_accuracy"])
 
 
 if __name__ == "__main__":

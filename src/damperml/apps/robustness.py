@@ -51,7 +51,7 @@ from omegaconf import DictConfig
 from damperml import io, tracking
 from damperml.apps.interrupts import handle_interrupts
 from damperml.apps.usage import print_usage_if_asked
-from damperml.config_keys import check_keys
+from damperml.schema import ROBUSTNESS, validate
 
 __all__ = ["RESULT_COLUMNS", "ROBUSTNESS_KEYS", "Variant", "main", "plan_variants",
            "plot_robustness", "run_robustness", "variant_campaign"]
@@ -67,10 +67,9 @@ RESULT_COLUMNS: tuple[str, ...] = (
 
 METHODS = ("classifier", "kalman_bank")
 
-ROBUSTNESS_KEYS = {"model_uri": None, "experiment": None, "detector": None,
-                   "detector_sections": None, "output_dir": None, "select": None, "base": None,
-                   "axes": None}
-"""Known keys of ``conf/robustness/*.yaml`` (:func:`damperml.config_keys.check_keys`)."""
+ROBUSTNESS_KEYS = ROBUSTNESS
+"""Schema of ``conf/robustness/*.yaml`` (:data:`damperml.schema.ROBUSTNESS`, a mapping of its
+keys)."""
 
 
 class Variant:
@@ -227,7 +226,7 @@ def run_robustness(overrides: Sequence[str] = ()) -> pd.DataFrame:
     own = [o for o in overrides if o.lstrip("+~").startswith("robustness.")]
     extra = [o for o in overrides if o not in own]
     cfg = io.compose_config("+robustness=default", *own, *extra)
-    check_keys(cfg.robustness, ROBUSTNESS_KEYS, "robustness")
+    validate(cfg.robustness, ROBUSTNESS, "robustness")
     settings = io.to_plain(cfg.robustness)
     if not settings.get("model_uri"):
         raise ValueError("robustness.model_uri is empty: name a logged model, e.g. "

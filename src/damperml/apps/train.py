@@ -218,7 +218,7 @@ def main(cfg: DictConfig) -> float:
     with handle_interrupts("damperml-train"):
         result = train(cfg)
     val = result["val"]
-    return float(val.metrics["accuracy"]) if val is not None else float("nan")
+    return float(val.metrics["window_accuracy"]) if val is not None else float("nan")
 
 
 if __name__ == "__main__":

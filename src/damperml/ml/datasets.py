@@ -38,6 +38,7 @@ from damperml.io import (
     temp_prefix,
 )
 from damperml.scenarios import DAMPERS
+from damperml.schema import SPLIT_SUBSET, validate
 
 __all__ = [
     "DATASET_FORMAT_VERSION",
@@ -559,24 +560,19 @@ def load_dataset(features_dir: str | os.PathLike, version: str) -> FeatureDatase
 # --------------------------------------------------------------------------- splits and views
 
 
-SPLIT_KEYS: tuple[str, ...] = ("sections", "seeds", "speed_kmh_range", "campaigns")
-"""Filters of a split subset; each one left out (or null) selects everything."""
+SPLIT_KEYS: tuple[str, ...] = tuple(SPLIT_SUBSET)
+"""Filters of a split subset (:data:`damperml.schema.SPLIT_SUBSET`); each one left out (or
+null) selects everything."""
 
 
 def _subset_mask(t: pd.DataFrame, name: str, spec: Mapping, version: str) -> np.ndarray:
     """Rows of table ``t`` that subset ``name`` of a split config selects."""
-    unknown = set(spec) - set(SPLIT_KEYS)
-    if unknown:
-        raise ValueError(f"split_cfg[{name!r}]: unknown keys {sorted(unknown)}; "
-                         f"known: {list(SPLIT_KEYS)}")
+    validate(spec, SPLIT_SUBSET, f"split.{name}")  # known filters, non-empty lists
     mask = np.ones(len(t), dtype=bool)
     for key, column in (("sections", "section"), ("seeds", "seed"), ("campaigns", "campaign")):
         values = spec.get(key)
         if values is None:
             continue
-        if isinstance(values, (str, int)) or not len(values):
-            raise ValueError(f"split_cfg[{name!r}]: {key} = {values!r}; expected a non-empty "
-                             "list (or leave it out: every one)")
         if column not in t:
             raise ValueError(f"split_cfg[{name!r}] filters {key} but dataset {version!r} has no "
                              f"{column!r} column")

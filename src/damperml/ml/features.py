@@ -77,6 +77,7 @@ from damperml.ml.transmissibility import (
 )
 from damperml.runs import RunRecord, read_run
 from damperml.scenarios import DamperFractions
+from damperml.schema import FEATURES, validate
 
 __all__ = [
     "BIN_WIDTH_HZ",
@@ -340,8 +341,7 @@ class FeatureConfig:
                 "segments; one gives a coherence of 1 whatever the signals)"
             )
 
-    _KEYS = ("version", "campaign", "description", "kind", "bins", "welch", "normalisation",
-             "log_psd", "transmissibility", "windows", "sections", "min_record_s")
+    _KEYS = tuple(FEATURES)  # the group's keys (damperml.schema.FEATURES)
 
     @classmethod
     def from_mapping(cls, cfg: Mapping | FeatureConfig) -> FeatureConfig:
@@ -359,19 +359,16 @@ class FeatureConfig:
 
         Raises
         ------
+        damperml.schema.ConfigError
+            A ValueError: an unknown key or a value :data:`damperml.schema.FEATURES` refuses,
+            named with its path (``features.welch.overlap = 1.0: must be in [0, 1)``).
         ValueError
-            Unknown keys or invalid values.
+            Values that conflict with each other (see the class).
         """
         if isinstance(cfg, FeatureConfig):
             return cfg
-        cfg = dict(cfg.items())
-        unknown = set(cfg) - set(cls._KEYS)
-        if unknown:
-            raise ValueError(f"features config: unknown keys {sorted(unknown)}; known: {cls._KEYS}")
+        cfg = dict(validate(cfg, FEATURES, "features").items())
         bins = dict((cfg.get("bins") or {}).items())
-        unknown = set(bins) - {"width_hz", "count"}
-        if unknown:
-            raise ValueError(f"features.bins: unknown keys {sorted(unknown)}")
         welch = dict((cfg.get("welch") or {}).items())
         windows = dict((cfg.get("windows") or {}).items())
         try:
