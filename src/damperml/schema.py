@@ -23,7 +23,7 @@ purpose (a dataset manifest has no ``features.kind``, the linear contact no
 Options that name what the code implements (``contact.model``, ``features.kind``) refer to the
 implementing module's constant (``Options(str, ref="damperml.sim.contact:CONTACT_MODELS")``),
 read when first checked, so the list of values is declared once and this module imports
-nothing heavy.
+nothing of the package.
 """
 
 from __future__ import annotations
@@ -35,6 +35,9 @@ from collections.abc import Callable, Collection, Iterator, Sequence
 from collections.abc import Mapping as MappingABC
 from numbers import Integral, Real
 from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 __all__ = [
     "ANY",
@@ -219,11 +222,6 @@ _SKIP = object()
 
 def _get(node: Any, key: str) -> Any:
     """``node[key]``, or :data:`_SKIP` for a DictConfig value its reader resolves later."""
-    try:
-        from omegaconf import DictConfig, OmegaConf
-        from omegaconf.errors import OmegaConfBaseException
-    except ImportError:  # pragma: no cover - omegaconf ships with hydra
-        return node[key]
     if not isinstance(node, DictConfig):
         return node[key]
     if OmegaConf.is_missing(node, key):
@@ -285,14 +283,7 @@ class Key:
 
 def _plain(value: Any) -> Any:
     """A DictConfig/ListConfig value as plain containers, for the message."""
-    try:
-        from omegaconf import OmegaConf
-
-        if OmegaConf.is_config(value):
-            return OmegaConf.to_container(value, resolve=False)
-    except ImportError:  # pragma: no cover
-        pass
-    return value
+    return OmegaConf.to_container(value, resolve=False) if OmegaConf.is_config(value) else value
 
 
 class Requires:
