@@ -247,12 +247,14 @@ class Key:
         Null is allowed (and then means what the reader documents).
     optional : bool
         The key may be absent.
+    hint : str, optional
+        Words appended to the message (an example of a good value).
     """
 
     def __init__(self, *constraints: Any, unit: str | None = None, nullable: bool = False,
-                 optional: bool = False) -> None:
+                 optional: bool = False, hint: str = "") -> None:
         self.constraints = tuple(_constraint(c) for c in constraints)
-        self.unit, self.nullable, self.optional = unit, nullable, optional
+        self.unit, self.nullable, self.optional, self.hint = unit, nullable, optional, hint
 
     @property
     def node(self) -> Node | Entries | None:
@@ -278,7 +280,7 @@ class Key:
                     return
             elif c.is_satisfied_by(value):
                 return
-        raise ConfigError(f"{path} = {_plain(value)!r}: {self.describe()}")
+        raise ConfigError(f"{path} = {_plain(value)!r}: {self.describe()}{self.hint}")
 
 
 def _plain(value: Any) -> Any:
@@ -661,7 +663,8 @@ SPLIT = Entries(SPLIT_SUBSET)
 """The ``split`` group: subset name -> :data:`SPLIT_SUBSET`."""
 
 SCENARIO = Node({
-    "faults": Key(Entries(ANY), nullable=True, optional=True),  # damper -> fraction of c_nom
+    "faults": Key(Entries(ANY), nullable=True, optional=True,  # damper -> fraction of c_nom
+                  hint=" of damper to fraction of c_nom, e.g. faults={1L: 0.1}"),
     "category": Key(Integral, optional=True),
     "description": Key(str, optional=True),
 })
