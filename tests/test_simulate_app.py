@@ -53,7 +53,7 @@ def test_extended_campaign_carries_its_excitation(tmp_path):
     for a, b in zip(plan_runs(study)[0], plan_runs(short)[0]):
         assert a.run_id == b.run_id and a.input_hash != b.input_hash
         assert b.meta["wavelength_min_m"] == 1.0
-    with pytest.raises(ValueError, match=r"simulate.irregularity: unknown keys \['n_harmonics'\]"):
+    with pytest.raises(ValueError, match=r"simulate.irregularity: unknown key\(s\) \['n_harmonics'\]"):
         plan_runs(_cfg(tmp_path, "+simulate.irregularity.n_harmonics=300"))
 
 

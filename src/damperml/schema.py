@@ -603,14 +603,16 @@ SPECTRUM = Node({
 """``irregularity.spectrum`` (:meth:`damperml.sim.irregularity.GermanSpectrum.from_config`);
 keys left out take the spectrum's own."""
 
+_N_HARMONICS_HINT = {"n_harmonics": "; the harmonic count is set per decade of wavelength "
+                                    "(harmonics_per_decade: 87 gives 200 over 5-1000 m)"}
+
 IRREGULARITY = Node({
     "spectrum": SPECTRUM,
     # keys left out take TrackIrregularities' values (a library call); conf/ states them all
     **{k: _with(v, optional=True) for k, v in IRREGULARITY_SYNTHESIS.items()},
     "seed": Key(Integral, optional=True),
     "name": Key(str, optional=True),
-}, hints={"n_harmonics": "; the harmonic count is set per decade of wavelength "
-                         "(harmonics_per_decade: 87 gives 200 over 5-1000 m)"})
+}, hints=_N_HARMONICS_HINT)
 """The ``irregularity`` group (:meth:`damperml.sim.irregularity.TrackIrregularities.from_config`)."""
 
 
@@ -728,7 +730,8 @@ SIMULATE = _open(
     payload_variation=_sub("max_kg"),
     # null leaves the irregularity group's value (apps.simulate.campaign_irregularity)
     irregularity=Node({k: _with(v, optional=True, nullable=True)
-                       for k, v in IRREGULARITY_SYNTHESIS.items()}, nullable=True),
+                       for k, v in IRREGULARITY_SYNTHESIS.items()},
+                      hints=_N_HARMONICS_HINT, nullable=True),
 )
 """The ``simulate`` group (``conf/simulate/*.yaml``; :mod:`damperml.apps.simulate`)."""
 
