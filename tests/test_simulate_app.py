@@ -10,7 +10,7 @@ from damperml.apps import simulate as simulate_app
 from damperml.apps.simulate import campaign_irregularity, plan_runs, simulate_campaign
 from damperml.channels import CHANNELS
 from damperml.ml.features import run_features
-from damperml.runs import read_run
+from damperml.runs import HASH_SCHEMA, read_run, write_run
 from damperml.sim.simulation import critical_speed_kmh
 from damperml.sim.vehicle import load_vehicle
 
@@ -85,7 +85,7 @@ def test_runs_are_written_skipped_when_unchanged_and_resumed(tmp_path):
     # what only the simulation knows is kept: where the run ended and its hunting speed
     assert rec.meta["s_end_m"] == pytest.approx(rec.distance_m[-1])
     assert rec.meta["s_end_m"] == pytest.approx(320.0, abs=100 / 3.6 / 200)
-    sc4 = load_vehicle(damper_fractions={"1L": 0.1})
+    sc4 = load_vehicle(faults={"1L": 0.1})
     assert rec.meta["critical_speed_kmh"] == critical_speed_kmh(sc4)
     # The faulty run differs from the nominal one only through the damper.
     nominal = read_run(paths[0])
@@ -101,23 +101,63 @@ def test_runs_are_written_skipped_when_unchanged_and_resumed(tmp_path):
     assert not [f for f in os.listdir(paths[0].parent) if not f.endswith(".npz")]  # no temp files
 
 
-def test_integrator_is_in_the_hash_and_the_meta_except_etd2s_old_hashes(tmp_path, monkeypatch):
-    """The study's default is etd3_pec at 5 substeps; the extended family (whose 60 GB of runs were
-    simulated before etd3 existed) pins etd2 at 8, and an etd2 run is hashed from the inputs it
-    had then: without an ``integrator`` key. The run file records the scheme either way."""
+def test_integrator_and_hash_schema_are_in_the_hash_and_the_meta(tmp_path, monkeypatch):
+    """Hash schema 2: the integrator is always an input (schema 1 left etd2 out), and the run
+    file records the scheme, the hash schema and the sensor layout."""
     hashed = []
     real_hash = simulate_app.run_input_hash
     monkeypatch.setattr(simulate_app, "run_input_hash", lambda d: hashed.append(d) or real_hash(d))
     study = plan_runs(compose_config(root=tmp_path))[0][0]
     assert (hashed[0]["substeps"], hashed[0]["integrator"]) == (5, "etd3_pec")
-    hashed.clear()
-    plan_runs(compose_config("experiment=diagnosis", root=tmp_path))
-    assert hashed[0]["substeps"] == 8 and "integrator" not in hashed[0]
+    assert hashed[0]["hash_schema"] == HASH_SCHEMA == 2
     hashed.clear()
     etd2 = plan_runs(compose_config("simulate.integrator=etd2", root=tmp_path))[0][0]
-    assert "integrator" not in hashed[0] and etd2.input_hash != study.input_hash
+    assert hashed[0]["integrator"] == "etd2" and etd2.input_hash != study.input_hash
     rec = read_run(simulate_campaign(_cfg(tmp_path, "simulate.scenarios=[Sc1]"))[0])
     assert (rec.meta["integrator"], rec.meta["substeps"]) == ("etd3_pec", 5)
+    assert rec.meta["hash_schema"] == 2 and rec.layout.names == rec.channels == CHANNELS
+
+
+# The hashes that files written under hash schema 1 hold (computed by that code, commit
+# f887b03): the first run of the study's campaign (etd3_pec) and of the diagnosis campaigns
+# (etd2, hashed without its integrator then), linear and real-profile coach.
+SCHEMA_1_HASHES = {
+    (): ("Sc1_v100_seed0", "ed232796f6de661fae0d3ac34fc5b1f082ac9f77448c195bdb981296f4f7d4d7"),
+    ("experiment=diagnosis",): (
+        "Sc1_v124.6_seed0_p3768.3kg",
+        "a99ebf2ad54befbf38d6c0e1532d8a40a728e676d28e461c5e4e2e928f199e4f"),
+    ("experiment=diagnosis_profile",): (
+        "Sc1_v124.6_seed0_p3768.3kg",
+        "360f0bcfa613938fb8bb15bb80078898543dfbed2ac6e921f1f47a39cb96fb11"),
+}
+
+
+@pytest.mark.parametrize("overrides", list(SCHEMA_1_HASHES))
+def test_schema_1_hashes_of_existing_campaigns_are_recognised(tmp_path, overrides):
+    """Existing campaigns keep their files: the plan knows the hash their files hold."""
+    run_id, old_hash = SCHEMA_1_HASHES[overrides]
+    first = plan_runs(compose_config(*overrides, root=tmp_path))[0][0]
+    assert first.run_id == run_id
+    assert first.legacy_hash == old_hash and first.input_hash != old_hash
+
+
+def test_a_schema_1_file_is_resumed_not_resimulated_and_a_changed_one_refused(tmp_path):
+    """A file under the old schema with the old hash of today's inputs is the same run (kept,
+    not rewritten); with another hash it is a changed input, refused as before."""
+    cfg = _cfg(tmp_path, "simulate.scenarios=[Sc1]")
+    path = simulate_campaign(cfg)[0]
+    rec = read_run(path)
+    spec = plan_runs(cfg)[0][0]
+    old_meta = {k: v for k, v in rec.meta.items() if k not in ("hash_schema", "sensors")}
+    write_run(path, {"time_s": rec.time_s, "distance_m": rec.distance_m, "acc": rec.acc},
+              {**old_meta, "input_hash": spec.legacy_hash})
+    mtime = path.stat().st_mtime_ns
+    simulate_campaign(cfg)
+    assert path.stat().st_mtime_ns == mtime
+    write_run(path, {"time_s": rec.time_s, "distance_m": rec.distance_m, "acc": rec.acc},
+              {**old_meta, "input_hash": "0" * 64})
+    with pytest.raises(FileExistsError, match="exists with input hash 0000"):
+        simulate_campaign(cfg)
 
 
 def test_runs_without_contact_outputs_hold_the_same_accelerations(tmp_path):

@@ -134,7 +134,7 @@ def test_nominal_vehicle_stable_at_160_and_critical_speed(coach):
 
 
 def test_fault_vector_reaches_its_damper_and_bad_ones_are_refused(coach):
-    faulty = load_vehicle(damper_fractions={"4R": 0.1})
+    faulty = load_vehicle(faults={"4R": 0.1})
     assert faulty.damper_fractions[DAMPERS.index("4R")] == 0.1
     j = coach.element_rows["primary_damper_4R"]
     assert np.allclose(coach.C_ext - faulty.C_ext, 0.9 * 4e3 * np.outer(j, j))
@@ -143,7 +143,7 @@ def test_fault_vector_reaches_its_damper_and_bad_ones_are_refused(coach):
     with pytest.raises(ValueError, match=r"fraction of 4R = -0.1 is outside"):
         coach.with_damper_fractions([1.0] * 7 + [-0.1])
     with pytest.raises(ValueError, match="3 damping fractions given; expected 8"):
-        load_vehicle(damper_fractions=[1.0] * 3)
+        load_vehicle(faults=[1.0] * 3)
     with pytest.raises(ValueError, match="speed_kmh"):
         load_vehicle().linearised(0.0)
 

@@ -1,9 +1,12 @@
 """Run files: one simulated run per file, what the simulate stage writes and every later stage reads.
 
 ``data/raw/<campaign>/<run_id>.npz`` holds ``time_s`` (n,), ``distance_m`` (n,), ``acc``
-(n, 36) float64 [m/s^2] in :data:`damperml.channels.CHANNELS` order, ``channels`` (36,),
-optional extra arrays (``wheel_force_y_N`` ...) and ``meta_json``, a JSON string with at
-least :data:`RUN_META_REQUIRED`. Files are written atomically (:func:`damperml.io.atomic_write`)
+(n, n_sensors) float64 [m/s^2], ``channels`` (n_sensors,) (the sensors' names, the columns of
+``acc``), optional extra arrays (``wheel_force_y_N`` ...) and ``meta_json``, a JSON string with
+at least :data:`RUN_META_REQUIRED`. The meta's ``sensors`` records the sensor layout
+(:meth:`damperml.channels.SensorLayout.to_meta`); a file without it predates the layout as
+data and holds the study's 36 channels (:data:`damperml.channels.CHANNELS`,
+:func:`damperml.migrations.legacy_sensor_layout`). Files are written atomically (:func:`damperml.io.atomic_write`)
 and byte-for-byte reproducibly (fixed zip timestamps), so the same run gives the same file;
 :func:`run_input_hash` is the hash of everything that defines a run, by which the simulate
 stage skips runs that exist.
@@ -22,10 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from damperml.channels import CHANNELS
+from damperml.channels import CHANNELS, SensorLayout
 from damperml.io import atomic_write, canonical_json, jsonable
+from damperml.migrations import legacy_sensor_layout
 
 __all__ = [
+    "HASH_SCHEMA",
     "RUN_FORMAT_VERSION",
     "RUN_ARRAYS_REQUIRED",
     "RUN_META_REQUIRED",
@@ -39,6 +44,12 @@ __all__ = [
 
 RUN_FORMAT_VERSION = 1
 """Version of the run file layout; stored in ``meta_json`` as ``run_format``."""
+
+
+HASH_SCHEMA = 2
+"""Version of what :func:`run_input_hash` is computed over for a simulated run; stored in
+``meta_json`` as ``hash_schema`` (absent: schema 1). :mod:`damperml.migrations` says what
+changed and how older files are recognised."""
 
 
 RUN_ARRAYS_REQUIRED: tuple[str, ...] = ("time_s", "distance_m", "acc")
@@ -81,10 +92,10 @@ class RunRecord:
         Sample times [s], uniformly spaced at ``meta["fs_hz"]``.
     distance_m : ndarray, shape (n,)
         Distance of the vehicle along the track [m], non-decreasing.
-    acc : ndarray, shape (n, 36), float64
-        Accelerations [m/s^2] in :data:`damperml.channels.CHANNELS` order.
+    acc : ndarray, shape (n, n_sensors), float64
+        Accelerations [m/s^2], one column per sensor of :attr:`layout`.
     channels : tuple of str
-        The 36 channel names (equal to ``CHANNELS``).
+        The channel (sensor) names, the columns of ``acc``.
     extra : dict of str to ndarray
         Any further arrays of the file (e.g. ``wheel_force_y_N``).
     meta : dict
@@ -114,6 +125,14 @@ class RunRecord:
     def fs_hz(self) -> float:
         """Sampling rate [Hz] (``meta["fs_hz"]``)."""
         return float(self.meta["fs_hz"])
+
+    @property
+    def layout(self) -> SensorLayout:
+        """The sensor layout the run was recorded with (meta ``sensors``; a file that does not
+        record one holds the study's 36 channels: :func:`damperml.migrations.legacy_sensor_layout`)."""
+        if "sensors" in self.meta:
+            return SensorLayout.from_meta(self.meta["sensors"])
+        return legacy_sensor_layout()
 
     @property
     def sections(self) -> list[tuple[int, float, float]]:
@@ -195,15 +214,24 @@ def _validate_run(arrays: Mapping[str, np.ndarray], meta: Mapping, where: str) -
         raise RunFileError(f"{where}: time_s has shape {t.shape}; expected (n,) with n >= 2")
     if d.shape != (n,):
         raise RunFileError(f"{where}: distance_m has shape {d.shape}; expected ({n},)")
-    if acc.shape != (n, len(CHANNELS)):
-        raise RunFileError(f"{where}: acc has shape {acc.shape}; expected ({n}, {len(CHANNELS)})")
+    channels = tuple(str(c) for c in arrays.get("channels", CHANNELS))
+    if acc.shape != (n, len(channels)):
+        raise RunFileError(f"{where}: acc has shape {acc.shape}; expected ({n}, {len(channels)}) "
+                           f"for its {len(channels)} channels")
     if acc.dtype != np.float64:
         raise RunFileError(f"{where}: acc has dtype {acc.dtype}; expected float64")
-    channels = tuple(str(c) for c in arrays.get("channels", CHANNELS))
-    if channels != CHANNELS:
-        wrong = sorted(set(channels) ^ set(CHANNELS))
+    if "sensors" in meta:
+        try:
+            recorded = SensorLayout.from_meta(meta["sensors"]).names
+        except (KeyError, TypeError, ValueError) as err:
+            raise RunFileError(f"{where}: meta sensors is not a sensor layout ({err})") from None
+        expected, what = recorded, "the sensor layout its meta records"
+    else:  # a file from before the layout was recorded: the study's 36 channels
+        expected, what = CHANNELS, "damperml.channels.CHANNELS (no layout recorded)"
+    if channels != expected:
+        wrong = sorted(set(channels) ^ set(expected))
         raise RunFileError(
-            f"{where}: channels differ from damperml.channels.CHANNELS "
+            f"{where}: channels differ from {what} "
             f"({'order differs' if not wrong else f'differing names {wrong}'})"
         )
     for name in ("time_s", "distance_m", "acc"):
@@ -229,14 +257,16 @@ def write_run(path: str | os.PathLike, arrays: Mapping[str, np.ndarray], meta: M
         Target file, conventionally ``data/raw/<campaign>/<run_id>.npz``; parent directories
         are created.
     arrays : mapping of str to ndarray
-        ``time_s`` (n,) [s], ``distance_m`` (n,) [m], ``acc`` (n, 36) [m/s^2] (cast to
-        float64), optionally ``channels`` (36,) (must equal ``CHANNELS``) and extra numeric
+        ``time_s`` (n,) [s], ``distance_m`` (n,) [m], ``acc`` (n, n_sensors) [m/s^2] (cast
+        to float64), ``channels`` (n_sensors,) (the names of meta ``sensors``; without
+        ``sensors`` they must be, and default to, the study's ``CHANNELS``) and extra numeric
         arrays of any shape (names must not be ``meta_json``).
     meta : mapping
         JSON-able run description with at least :data:`RUN_META_REQUIRED`: ``run_id``,
         ``campaign``, ``scenario``, ``category``, ``damper_fractions`` {damper: fraction},
         ``speed_kmh``, ``seed``, ``fs_hz``, ``sections`` [[number, start_m, end_m], ...];
-        conventionally also ``track`` and ``input_hash`` (see :func:`run_input_hash`).
+        conventionally also ``track``, ``sensors`` (the layout) and ``input_hash`` (see
+        :func:`run_input_hash`).
 
     Returns
     -------
@@ -263,8 +293,15 @@ def write_run(path: str | os.PathLike, arrays: Mapping[str, np.ndarray], meta: M
     for name in RUN_ARRAYS_REQUIRED:
         if name in out:
             out[name] = np.ascontiguousarray(out[name], dtype=np.float64)
-    out["channels"] = np.asarray([str(c) for c in out.get("channels", CHANNELS)])
     meta = dict(jsonable(meta, "meta"))
+    if "channels" not in out:
+        try:
+            default = [e["name"] for e in meta["sensors"]] if "sensors" in meta else CHANNELS
+        except (KeyError, TypeError):
+            raise RunFileError(f"write_run({path.name}): meta sensors is not a sensor layout "
+                               "(a list of {name, body, point_m, axis, x_from, tags})") from None
+        out["channels"] = np.asarray([str(c) for c in default])
+    out["channels"] = np.asarray([str(c) for c in out["channels"]])
     meta.setdefault("run_format", RUN_FORMAT_VERSION)
     _validate_run(out, meta, f"write_run({path.name})")
     out["meta_json"] = np.asarray(canonical_json(meta))

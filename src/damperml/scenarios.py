@@ -1,14 +1,16 @@
-"""Damper fault scenarios (Tab. 5) and condition categories (Tab. 6) of the damper study.
+"""Fault scenarios (Tab. 5) and condition categories (Tab. 6) of the damper study.
 
-A scenario scales any of the eight primary vertical dampers (``1L`` ... ``4R``, see
-:data:`damperml.channels.WHEELS`) to a fraction of the nominal damping ``c_nom`` and carries the
-condition category that Tab. 6 attributes to it. The study's eight scenarios live in
-``conf/scenarios/study.yaml``; a user adds a scenario there (or in a new file of that group)
-without code.
+A scenario scales any suspension component (:data:`damperml.components.COMPONENTS`) to a
+fraction of its nominal value and carries the condition category that Tab. 6 attributes to it;
+a bare corner name (``1L`` ... ``4R``) is the primary vertical damper there, so the study's
+scenarios read as in Tab. 5. The study's eight scenarios live in ``conf/scenarios/study.yaml``;
+a user adds a scenario there (or in a new file of that group) without code, e.g. a weak
+primary spring: ``Sp1: {category: 0, faults: {primary.k_vertical.1L: 0.7}}``.
 
-:class:`DamperFractions` is the one form of a fault vector: built (and validated) once where a
-fault enters the package - a scenario, a call of the simulator or the coach model with a
-mapping, a run file's meta - and trusted by everything downstream.
+:class:`ComponentFaults` is the one form of a fault vector, built (and validated) once where a
+fault enters the package - a scenario, a call of the simulator or the coach model, a run
+file's meta - and trusted by everything downstream. :class:`DamperFractions` is the study's
+view of it: the eight primary vertical dampers alone, what the categories of Tab. 6 are about.
 """
 
 from __future__ import annotations
@@ -21,10 +23,12 @@ from typing import Any, Self
 import numpy as np
 
 from damperml.channels import WHEELS
+from damperml.components import COMPONENTS, PRIMARY_DAMPERS, component_name
 from damperml.config_keys import check_keys
 
 __all__ = [
     "CATEGORY_LABELS",
+    "ComponentFaults",
     "DAMPERS",
     "FRACTION_RANGE",
     "N_CATEGORIES",
@@ -54,7 +58,23 @@ SCENARIO_KEYS: tuple[str, ...] = ("faults", "category", "description")
 """Keys of one scenario of the ``scenarios`` group (``conf/scenarios/study.yaml``)."""
 
 FRACTION_RANGE: tuple[float, float] = (0.0, 1.5)
-"""Allowed damping fraction of ``c_nom`` (a stiffened damper up to 150 % is allowed)."""
+"""Allowed fraction of a component's nominal value (a stiffened damper up to 150 % is
+allowed)."""
+
+
+def _checked_fraction(value: Any, key: str, owner: str) -> float:
+    """``value`` as a float in :data:`FRACTION_RANGE`; the error names ``owner`` and ``key``."""
+    prop = component_name(key, owner).split(".")[1]  # k_vertical, c_lateral, k, c, ...
+    kind = "damping" if prop.split("_")[0] == "c" else "stiffness"
+    try:
+        fraction = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {kind} fraction of {key} = {value!r} is not a number") from None
+    lo, hi = FRACTION_RANGE
+    if not (math.isfinite(fraction) and lo <= fraction <= hi):
+        raise ValueError(f"{owner}: {kind} fraction of {key} = {fraction!r} is outside "
+                         f"[{lo}, {hi}] of its nominal value")
+    return fraction
 
 
 class DamperFractions(tuple):
@@ -92,11 +112,15 @@ class DamperFractions(tuple):
     def __new__(cls, fractions: Any = None, *, owner: str = "damper_fractions") -> Self:
         if isinstance(fractions, cls):
             return fractions
+        if isinstance(fractions, ComponentFaults):
+            return fractions.damper_fractions
         if fractions is None:
             values = [1.0] * len(DAMPERS)
         elif isinstance(fractions, Mapping):
             values = [1.0] * len(DAMPERS)
             for damper, fraction in fractions.items():
+                if damper in PRIMARY_DAMPERS:  # the canonical name of a corner's damper
+                    damper = DAMPERS[PRIMARY_DAMPERS.index(damper)]
                 if damper not in DAMPERS:
                     raise ValueError(
                         f"{owner}: unknown damper {damper!r}; expected one of {DAMPERS}"
@@ -140,17 +164,120 @@ class DamperFractions(tuple):
         return f"DamperFractions({inner})"
 
 
+class ComponentFaults(Mapping):
+    """Degraded suspension components as fractions of their nominal value [-].
+
+    An immutable mapping ``{component: fraction}`` over the names of
+    :data:`damperml.components.COMPONENTS`, in that order, holding only the components that
+    differ from nominal (1.0). Building one validates it; building one from a
+    ``ComponentFaults`` returns that object unchanged.
+
+    Parameters
+    ----------
+    faults : None, ComponentFaults, DamperFractions, mapping or sequence of 8 float
+        None: all nominal. A mapping names the degraded components by their name or, for the
+        primary vertical dampers, by their corner (``{"1L": 0.1}``, as in Tab. 5); a
+        :class:`DamperFractions` or a sequence of 8 fractions gives the eight primary vertical
+        dampers in :data:`DAMPERS` order.
+    owner : str, optional
+        What the faults belong to, at the start of every error message.
+
+    Raises
+    ------
+    ValueError
+        Unknown component, a component named twice (``1L`` and ``primary.c_vertical.1L``),
+        or a fraction that is not finite or lies outside :data:`FRACTION_RANGE`.
+
+    Examples
+    --------
+    >>> f = ComponentFaults({"1L": 0.1, "primary.k_vertical.2R": 0.7})
+    >>> dict(f)
+    {'primary.k_vertical.2R': 0.7, 'primary.c_vertical.1L': 0.1}
+    >>> f.damper_fractions[0], f.others
+    (0.1, {'primary.k_vertical.2R': 0.7})
+    """
+
+    __slots__ = ("_faults", "_dampers")
+
+    def __new__(cls, faults: Any = None, *, owner: str = "faults") -> Self:
+        if isinstance(faults, cls):
+            return faults
+        named: dict[str, float] = {}
+        if faults is None:
+            pass
+        elif isinstance(faults, Mapping):
+            for key, value in faults.items():
+                name = component_name(str(key), owner)
+                if name in named:
+                    raise ValueError(f"{owner}: {name} is named twice (as {key!r} and before)")
+                named[name] = _checked_fraction(value, str(key), owner)
+        elif isinstance(faults, str):  # "1L:abc": Hydra's reading of an unbraced mapping
+            raise ValueError(f"{owner}: {faults!r} is not a mapping of suspension component to "
+                             f"fraction of nominal; write e.g. {{1L: 0.1}}")
+        else:
+            dampers = DamperFractions(faults, owner=owner)
+            named = dict(zip(PRIMARY_DAMPERS, dampers))
+        self = super().__new__(cls)
+        object.__setattr__(self, "_faults", {c: named[c] for c in COMPONENTS
+                                             if c in named and named[c] != 1.0})
+        # built once: the layers downstream receive this very object and never check it again
+        object.__setattr__(self, "_dampers", DamperFractions(
+            [self._faults.get(d, 1.0) for d in PRIMARY_DAMPERS]))
+        return self
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("ComponentFaults is immutable")
+
+    def __reduce__(self):  # crosses worker processes
+        return (ComponentFaults, (dict(self._faults),))
+
+    def __getitem__(self, name: str) -> float:
+        return self._faults[name]
+
+    def __iter__(self):
+        return iter(self._faults)
+
+    def __len__(self) -> int:
+        return len(self._faults)
+
+    def __hash__(self) -> int:
+        return hash(tuple(self._faults.items()))
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, ComponentFaults):
+            return self._faults == other._faults
+        return NotImplemented
+
+    def fraction(self, name: str) -> float:
+        """The fraction of nominal of component ``name`` (1.0 when it is not degraded)."""
+        return self._faults.get(name, 1.0)
+
+    @property
+    def damper_fractions(self) -> DamperFractions:
+        """The study's view: the eight primary vertical dampers (:class:`DamperFractions`)."""
+        return self._dampers
+
+    @property
+    def others(self) -> dict[str, float]:
+        """The degraded components other than the primary vertical dampers."""
+        return {c: f for c, f in self._faults.items() if c not in PRIMARY_DAMPERS}
+
+    def __repr__(self) -> str:
+        return f"ComponentFaults({self._faults!r})"
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """A damper fault scenario.
+    """A fault scenario.
 
     Parameters
     ----------
     name : str
         Scenario name, e.g. ``"Sc4"``.
     faults : mapping of str to float
-        Damping fraction of ``c_nom`` [-] for each degraded damper; dampers not named are
-        nominal (1.0).
+        Fraction of nominal [-] for each degraded suspension component, named as in
+        :data:`damperml.components.COMPONENTS` or, for a primary vertical damper, by its
+        corner (``1L``: Tab. 5's form); components not named are nominal (1.0).
     category : int
         Condition category of Tab. 6 (0-4).
     description : str, optional
@@ -159,14 +286,14 @@ class Scenario:
     Raises
     ------
     ValueError
-        Unknown damper name, fraction outside [0, 1.5] or unknown category.
+        Unknown component, fraction outside [0, 1.5] or unknown category.
     """
 
     name: str
     faults: Mapping[str, float] = field(default_factory=dict)
     category: int = 0
     description: str = ""
-    _fractions: DamperFractions = field(init=False, repr=False, compare=False)
+    _faults: ComponentFaults = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.faults, Mapping):  # e.g. faults=1L:abc, a string to Hydra
@@ -175,7 +302,7 @@ class Scenario:
                 f"fraction of c_nom; write e.g. faults={{1L: 0.1}} (on the command line: "
                 f"'scenarios.{self.name}.faults={{1L:0.1}}')"
             )
-        fractions = DamperFractions(dict(self.faults), owner=f"scenario {self.name!r}")
+        faults = ComponentFaults(dict(self.faults), owner=f"scenario {self.name!r}")
         try:
             category = int(self.category)
         except (TypeError, ValueError):
@@ -186,13 +313,18 @@ class Scenario:
                 f"scenario {self.name!r}: category = {self.category!r}; "
                 f"expected one of {sorted(CATEGORY_LABELS)}"
             )
-        object.__setattr__(self, "faults", {d: fractions[DAMPERS.index(d)] for d in self.faults})
+        object.__setattr__(self, "faults", {k: faults.fraction(component_name(k))
+                                            for k in self.faults})
         object.__setattr__(self, "category", int(self.category))
-        object.__setattr__(self, "_fractions", fractions)
+        object.__setattr__(self, "_faults", faults)
 
     def fractions(self) -> DamperFractions:
         """Damping fraction of ``c_nom`` for all eight dampers, in :data:`DAMPERS` order."""
-        return self._fractions
+        return self._faults.damper_fractions
+
+    def component_faults(self) -> ComponentFaults:
+        """Every degraded component of the scenario (:class:`ComponentFaults`)."""
+        return self._faults
 
     @property
     def label(self) -> str:

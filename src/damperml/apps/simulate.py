@@ -55,7 +55,9 @@ from damperml.apps.interrupts import HANDLED_SIGNALS, Interrupted, handle_interr
 from damperml.apps.usage import APP_GROUPS, register_usage_resolver
 from damperml.config_keys import GROUP_KEYS, check_groups
 from damperml.io import remove_stale_temp_files
-from damperml.runs import read_run_meta, run_input_hash, write_run
+from damperml.channels import SensorLayout
+from damperml.migrations import inputs_v1
+from damperml.runs import HASH_SCHEMA, read_run_meta, run_input_hash, write_run
 from damperml.scenarios import Scenario, scenarios_from_config
 from damperml.sim.contact import contact_input_digest
 from damperml.sim.irregularity import IRREGULARITY_KEYS, load_irregularities
@@ -115,6 +117,9 @@ class RunSpec:
     member: int = 0
     """Place in the planned (seed, speed) batch: where its sensor noise sits in the batch's
     noise stream (:func:`batch_noise`), whichever runs it is simulated with."""
+    legacy_hash: str | None = None
+    """The input hash a file written under hash schema 1 holds for these inputs (None when
+    schema 1 could not express them; :mod:`damperml.migrations`)."""
 
 
 def check_simulate_keys(cfg: DictConfig) -> None:
@@ -228,8 +233,9 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
     integrator = str(sim.integrator)
     if integrator not in INTEGRATORS:
         raise ValueError(f"simulate.integrator = {integrator!r}; expected one of {INTEGRATORS}")
-    if integrator != "etd2":  # etd2 runs keep the hashes they had before etd3 existed
-        common["integrator"] = integrator
+    common["integrator"] = integrator
+    common["hash_schema"] = HASH_SCHEMA
+    sensors = SensorLayout.from_config(common["vehicle"]["sensors"]).to_meta()
     contact_digest = contact_input_digest(common["vehicle"])  # profile files' bytes
     if contact_digest is not None:
         common["contact_input_sha256"] = contact_digest
@@ -254,9 +260,13 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
             for name in names:
                 sc = all_scenarios[name]
                 fractions = sc.fractions()
+                others = sc.component_faults().others  # beyond the study's dampers
                 inputs = dict(common, scenario=name, damper_fractions=list(fractions),
                               speed_kmh=speed, seed=seed, payload_kg=payload)
+                if others:
+                    inputs["component_faults"] = others
                 h = run_input_hash(inputs)
+                old = inputs_v1(inputs)
                 run_id = f"{name}_v{speed:g}_seed{seed}" + (f"_p{payload:g}kg" if payload else "")
                 meta = {
                     "run_id": run_id,
@@ -264,6 +274,7 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
                     "scenario": name,
                     "category": sc.category,
                     "damper_fractions": fractions.as_dict(),
+                    **({"component_faults": others} if others else {}),
                     "speed_kmh": speed,
                     "seed": seed,
                     "payload_kg": payload,
@@ -275,12 +286,15 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
                     "fs_hz": float(sim.fs_hz),
                     "sensor_noise": common["sensor_noise"],
                     "input_hash": h,
+                    "hash_schema": HASH_SCHEMA,
+                    "sensors": sensors,
                     "damperml_version": damperml.__version__,
                     # what the file holds, not an input: the same run either way
                     "contact_outputs": contact_outputs,
                 }
                 batch.append(RunSpec(run_id, sc, speed, seed, payload, h,
-                                     out_dir / f"{run_id}.npz", meta, member=len(batch)))
+                                     out_dir / f"{run_id}.npz", meta, member=len(batch),
+                                     legacy_hash=None if old is None else run_input_hash(old)))
             batches.append(batch)
     return batches
 
@@ -312,7 +326,7 @@ def check_below_critical_speed(cfg: DictConfig, batches: list[list[RunSpec]]) ->
 
     The simulation checks it too (results would diverge past hunting), but inside a worker,
     after other batches ran; checking every batch before any starts names all bad runs at
-    once. The critical speed depends on the damper fractions and the payload (carbody mass).
+    once. The critical speed depends on the faults and the payload (carbody mass).
 
     Raises
     ------
@@ -328,7 +342,7 @@ def check_below_critical_speed(cfg: DictConfig, batches: list[list[RunSpec]]) ->
                 mass = dict(vehicle["mass"])
                 mass["carbody_kg"] = float(mass["carbody_kg"]) + spec.payload_kg
                 params = {**vehicle, "mass": mass}
-            vc = critical_speed_kmh(CoachModel(params, spec.scenario.fractions()))
+            vc = critical_speed_kmh(CoachModel(params, spec.scenario.component_faults()))
             if spec.speed_kmh >= vc:
                 bad.append(f"{spec.run_id} ({spec.speed_kmh:g} >= {vc:.1f} km/h)")
     if bad:
@@ -352,7 +366,9 @@ def _is_done(spec: RunSpec, overwrite: bool) -> bool:
         log.warning("run %s: existing file unreadable (%s); recomputing", spec.run_id, exc)
         return False
     old_hash = old_meta.get("input_hash")
-    if old_hash == spec.input_hash:
+    same_v1 = ("hash_schema" not in old_meta and spec.legacy_hash is not None
+               and old_hash == spec.legacy_hash)
+    if old_hash == spec.input_hash or same_v1:  # schema 1: the same run (damperml.migrations)
         if spec.meta["contact_outputs"] and old_meta.get("contact_outputs", True) is False:
             raise FileExistsError(
                 f"run {spec.run_id}: {spec.path} was written without contact outputs "
@@ -441,7 +457,7 @@ def simulate_and_write_batch(cfg_yaml: str, batch: list[RunSpec]) -> list[str]:
     noise = float(sim.sensor_noise.std_ms2) if sim.sensor_noise else None
     results = simulate_batch(
         model, layout, irregularities, first.speed_kmh,
-        [spec.scenario.fractions() for spec in batch],
+        [spec.scenario.component_faults() for spec in batch],
         fs_hz=float(sim.fs_hz), s_start_m=float(sim.s_start_m),
         s_end_m=None if sim.s_end_m is None else float(sim.s_end_m),
         substeps=int(sim.substeps), integrator=str(sim.integrator),

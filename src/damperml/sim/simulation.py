@@ -16,7 +16,8 @@ same track, speed and irregularity realisation) is one state array. The contact 
 the real-profile contact of :func:`damperml.sim.contact.profile_wheelset_contact`; the compiled
 loop branches on it per evaluation (the linear branch is the code before issue 13, unchanged).
 
-Acceleration channels (:data:`damperml.channels.CHANNELS`) are specific forces [m/s^2] at the
+Acceleration channels (one per sensor of the coach's layout, ``CoachModel.sensors``; the
+default is :data:`damperml.channels.CHANNELS`) are specific forces [m/s^2] at the
 sensor point in the track-following frame of the sensor's body: vertical without static g;
 lateral = point acceleration relative to that frame + the non-compensated acceleration
 ``V^2 kappa - g cant/(2 b0)`` at the body (so a carbody on a steady curve reads the cant
@@ -41,8 +42,8 @@ from scipy.linalg import expm
 from scipy.optimize import fsolve
 from threadpoolctl import threadpool_limits
 
-from damperml.channels import CHANNELS, WHEELS
-from damperml.scenarios import DamperFractions
+from damperml.channels import WHEELS
+from damperml.scenarios import ComponentFaults
 from damperml.sim import contact
 from damperml.sim.contact import profile_params, profile_wheelset_contact, wheelset_contact
 from damperml.sim.vehicle import (
@@ -116,8 +117,8 @@ class RunResult:
     distance_m : ndarray (n,)
         Position of the carbody centre along the track [m]; wheelset ``i`` is at
         ``distance_m + x_i`` (x_1 = +10.78 m ... x_4 = -10.78 m).
-    acc : ndarray (n, 36)
-        Acceleration channels [m/s^2] in :data:`damperml.channels.CHANNELS` order.
+    acc : ndarray (n, n_sensors)
+        Acceleration channels [m/s^2], one per sensor of the coach's layout, in its order.
     extra : dict of str to ndarray
         Per wheel (columns 1L, 1R, ... 4R), shape (n, 8): ``wheel_force_y_N`` (lateral
         force of the rail on the wheel: creep + flange + gravitational share),
@@ -126,13 +127,16 @@ class RunResult:
         ``flange_force_N`` (lateral flange force, 0 when not in contact),
         ``flange_contact`` (bool), ``wear_number_N`` (T-gamma, eq. 15).
     meta : dict
-        ``speed_kmh``, ``damper_fractions`` (:class:`damperml.scenarios.DamperFractions`),
+        ``speed_kmh``, ``faults`` (:class:`damperml.scenarios.ComponentFaults`),
+        ``damper_fractions`` (its primary vertical dampers, the study's view),
         ``fs_hz``, ``s_start_m``, ``s_end_m`` (the last sample's carbody position),
         ``substeps``, ``integrator``, ``payload_kg``, ``sensor_noise`` and
         ``critical_speed_kmh`` of this configuration: all deterministic, so a run file that
         keeps them stays reproducible.
     states : ndarray (n, 52) or None
         State history, with ``keep_states`` only.
+    sensors : SensorLayout or None
+        The coach's sensor layout: the columns of ``acc``.
     """
 
     time_s: np.ndarray
@@ -141,11 +145,12 @@ class RunResult:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
     states: np.ndarray | None = None
+    sensors: Any = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Flat dict ready for ``np.savez``: time, distance, acc, channel names, extras."""
         out = {"time_s": self.time_s, "distance_m": self.distance_m, "acc": self.acc,
-               "channels": np.asarray(CHANNELS), "wheels": np.asarray(WHEELS),
+               "channels": np.asarray(self.sensors.names), "wheels": np.asarray(WHEELS),
                "damper_fractions": np.asarray(self.meta.get("damper_fractions", np.ones(8)))}
         out.update(self.extra)
         return out
@@ -480,8 +485,9 @@ _CRITICAL_CACHE: dict[str, float] = {}
 
 
 def _model_key(model: CoachModel) -> str:
-    """Hash of a model's parameters and damper fractions (for caching analyses)."""
-    blob = json.dumps([model.params, model.damper_fractions.tolist()], sort_keys=True, default=str)
+    """Hash of a model's parameters and faults (for caching analyses)."""
+    blob = json.dumps([model.params, model.damper_fractions.tolist(), model.faults.others],
+                      sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -829,7 +835,7 @@ def _check_batch_arguments(layout: Any, speed_kmh: Any, fs_hz: float, s_start_m:
     return _BatchGrid(v_kmh, s_start, s_end, float(fs_hz), int(substeps), str(integrator))
 
 
-def _batch_models(model: CoachModel, fractions: Sequence[DamperFractions], payload_kg: float,
+def _batch_models(model: CoachModel, fractions: Sequence[ComponentFaults], payload_kg: float,
                   names: Sequence[str], speed_kmh: float) -> list[CoachModel]:
     """One coach per fault vector, with the payload; error if a speed reaches hunting."""
     params = model.params
@@ -994,8 +1000,8 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
             b = int(np.argmax(bad))
             raise RuntimeError(
                 f"{names[b]}: the solution diverged or became non-finite near s = "
-                f"{s_start + v * h * k1:.1f} m (speed {grid.speed_kmh} km/h, damper_fractions "
-                f"{fractions[b].as_dict()})")
+                f"{s_start + v * h * k1:.1f} m (speed {grid.speed_kmh} km/h, faults "
+                f"{dict(fractions[b])})")
         k_done = k1
     # the last sample's forces: the only ones no step evaluates
     for b, (m, c) in enumerate(zip(models, mats.cps)):
@@ -1011,7 +1017,7 @@ def simulate_batch(
     layout: Any,
     irregularities: Any,
     speed_kmh: float,
-    damper_fractions_list: Sequence[Any],
+    faults_list: Sequence[Any],
     *,
     fs_hz: float = 200.0,
     s_start_m: float = 0.0,
@@ -1024,12 +1030,12 @@ def simulate_batch(
     run_names: Sequence[str] | None = None,
     keep_states: bool = False,
 ) -> list[RunResult]:
-    """Simulate several damper configurations on one track, speed and irregularity realisation.
+    """Simulate several fault configurations on one track, speed and irregularity realisation.
 
     Parameters
     ----------
     model : CoachModel
-        The coach (its own damper fractions are replaced by each entry of the list).
+        The coach (its own faults are replaced by each entry of the list).
     layout : TrackLayout-like
         Vectorised ``curvature(s)`` [1/m], ``cant(s)`` [m], ``length_m``; optional ``heading``.
     irregularities : object with ``evaluate(s) -> dict`` or None
@@ -1038,9 +1044,11 @@ def simulate_batch(
         None: ideal (smooth) track.
     speed_kmh : float
         Constant speed, ``0 < speed_kmh <`` the critical speed of every configuration.
-    damper_fractions_list : sequence
-        One fault vector per run: a :class:`damperml.scenarios.DamperFractions` (used as it
-        is), a mapping of the degraded dampers, 8 fractions of c_nom in DAMPERS order, or None.
+    faults_list : sequence
+        One fault vector per run: a :class:`damperml.scenarios.ComponentFaults` (used as it
+        is), a mapping of degraded components (component names, or corners for the primary
+        vertical dampers), a :class:`~damperml.scenarios.DamperFractions` or 8 fractions of
+        c_nom in DAMPERS order, or None.
     fs_hz : float
         Output sampling rate [Hz] (>= 200 recommended; the paper's analyses use 20 Hz bands).
     s_start_m, s_end_m : float
@@ -1068,21 +1076,21 @@ def simulate_batch(
     Returns
     -------
     list of RunResult
-        In the order of ``damper_fractions_list``.
+        In the order of ``faults_list``.
 
     Raises
     ------
     ValueError
-        Unknown damper, fraction outside [0, 1.5], speed <= 0 or above the critical speed,
+        Unknown component, fraction outside [0, 1.5], speed <= 0 or above the critical speed,
         bad sampling/segment parameters, an input grid too coarse for the irregularities.
     RuntimeError
         Non-finite or diverging states during a run (names the run).
     """
     grid = _check_batch_arguments(layout, speed_kmh, fs_hz, s_start_m, s_end_m, substeps,
                                   payload_kg, sensor_noise, integrator)
-    fractions = [DamperFractions(f) for f in damper_fractions_list]
+    fractions = [ComponentFaults(f) for f in faults_list]
     if not fractions:
-        raise ValueError("damper_fractions_list is empty")
+        raise ValueError("faults_list is empty")
     names = list(run_names) if run_names is not None else [f"run{i}" for i in range(len(fractions))]
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     # BLAS single-threaded for the whole call: the matrices are small (52 x 52 ... 176 x 416),
@@ -1102,7 +1110,7 @@ def simulate_batch(
 def _batch_results(models: Sequence[CoachModel], mats: _BatchMatrices, grid: _BatchGrid,
                    out_X: np.ndarray, out_G: np.ndarray, out_D: np.ndarray | None,
                    out_W: np.ndarray, out_rail: np.ndarray,
-                   fractions: Sequence[DamperFractions], names: Sequence[str], payload_kg: float,
+                   fractions: Sequence[ComponentFaults], names: Sequence[str], payload_kg: float,
                    sensor_noise: float | None, gen: np.random.Generator,
                    keep_states: bool) -> list[RunResult]:
     """Channels, wheel forces and meta of every member (noise drawn in member order)."""
@@ -1115,7 +1123,9 @@ def _batch_results(models: Sequence[CoachModel], mats: _BatchMatrices, grid: _Ba
                            mats.Qw_list[b], mats.Q0[b], mats.cps[b], t_out, s_out)
         if sensor_noise:
             res.acc = res.acc + gen.normal(0.0, sensor_noise, res.acc.shape)
-        res.meta = {"speed_kmh": grid.speed_kmh, "damper_fractions": fractions[b],
+        res.sensors = m.sensors
+        res.meta = {"speed_kmh": grid.speed_kmh, "faults": fractions[b],
+                    "damper_fractions": fractions[b].damper_fractions,
                     "fs_hz": grid.fs_hz, "s_start_m": grid.s_start_m,
                     "s_end_m": float(s_out[-1]), "substeps": grid.substeps,
                     "integrator": grid.integrator,
@@ -1241,7 +1251,7 @@ def simulate(
     layout: Any,
     irregularities: Any,
     speed_kmh: float,
-    damper_fractions: Any = None,
+    faults: Any = None,
     *,
     fs_hz: float = 200.0,
     s_start_m: float = 0.0,
@@ -1260,7 +1270,7 @@ def simulate(
     >>> r.acc.shape[1]
     36
     """
-    return simulate_batch(model, layout, irregularities, speed_kmh, [damper_fractions],
+    return simulate_batch(model, layout, irregularities, speed_kmh, [faults],
                           fs_hz=fs_hz, s_start_m=s_start_m, s_end_m=s_end_m,
                           sensor_noise=sensor_noise, rng=rng, **kwargs)[0]
 
@@ -1376,7 +1386,7 @@ def _damped_newton(residual_rows: Any, q0: np.ndarray, max_step_m: float = 1e-3,
 
 
 def reference_solve_ivp(model: CoachModel, layout: Any, irregularities: Any, speed_kmh: float,
-                        damper_fractions: Any = None, *, fs_hz: float = 200.0,
+                        faults: Any = None, *, fs_hz: float = 200.0,
                         s_start_m: float = 0.0, s_end_m: float | None = None,
                         method: str = "Radau", rtol: float = 1e-8, atol: float = 1e-10,
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -1394,7 +1404,7 @@ def reference_solve_ivp(model: CoachModel, layout: Any, irregularities: Any, spe
         States.
     """
     v_kmh = _validate_speed(speed_kmh)
-    m = CoachModel(model.params, damper_fractions)
+    m = CoachModel(model.params, faults)
     v = v_kmh / 3.6
     s_end = float(layout.length_m) if s_end_m is None else float(s_end_m)
     n_out = math.floor((s_end - s_start_m) / v * fs_hz + 1e-9) + 1

@@ -26,14 +26,14 @@ Roll is a right-handed rotation about x (positive lowers the right side, y < 0).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from damperml.channels import CHANNELS
+from damperml.channels import SensorLayout
 from damperml.io import load_config_group, to_plain
-from damperml.scenarios import DAMPERS, DamperFractions
+from damperml.scenarios import ComponentFaults
 from damperml.sim.contact import (
     ContactParameters,
     ProfileContact,
@@ -121,7 +121,11 @@ class ForceElement:
         True for a torsional element acting on the relative rotation about ``direction``.
     preload_N : float
         Static compressive force along z [N] (vertical springs): adds the geometric roll and
-        pitch stiffness of the tilting support forces.
+        pitch stiffness of the tilting support forces. It is the weight the element carries,
+        so a weakened spring keeps it (its deflection changes, not its load).
+    stiffness_component, damping_component : str
+        The names of the element's stiffness and damping in
+        :data:`damperml.components.COMPONENTS` ("" for none): what a fault addresses.
     """
 
     name: str
@@ -133,6 +137,8 @@ class ForceElement:
     damping: float = 0.0
     rotational: bool = False
     preload_N: float = 0.0
+    stiffness_component: str = ""
+    damping_component: str = ""
 
 
 @dataclass
@@ -208,9 +214,11 @@ class CoachModel:
     ----------
     params : mapping
         The ``vehicle`` config (``conf/vehicle/manchester_coach.yaml``).
-    damper_fractions : DamperFractions, mapping, sequence of 8 float or None
-        The eight primary vertical dampers as fractions of c_nom
-        (:class:`damperml.scenarios.DamperFractions`); None: all nominal.
+    faults : ComponentFaults, DamperFractions, mapping, sequence of 8 float or None
+        Degraded suspension components as fractions of nominal
+        (:class:`damperml.scenarios.ComponentFaults`: component names, or corners for the
+        primary vertical dampers; 8 floats are the eight primary vertical dampers); None: all
+        nominal.
 
     Attributes
     ----------
@@ -221,6 +229,11 @@ class CoachModel:
     K, C : ndarray (26, 26)
         The q-block of the suspension (+ geometric) stiffness and damping.
     elements : list of ForceElement
+    faults : ComponentFaults
+    damper_fractions : ndarray (8,)
+        The primary vertical dampers' fractions of c_nom (the study's view of ``faults``).
+    sensors : SensorLayout
+        The accelerometers (``vehicle.sensors``), the columns of every acceleration array.
     dof_names, input_names : tuple of str
     static_wheel_load_N : float
         Q0 = total weight / 8.
@@ -229,10 +242,11 @@ class CoachModel:
     dof_names = DOF_NAMES
     input_names = INPUT_NAMES
 
-    def __init__(self, params: Mapping, damper_fractions: Any = None) -> None:
+    def __init__(self, params: Mapping, faults: Any = None) -> None:
         self.params = to_plain(params)
         p = self.params
-        self.damper_fractions = np.array(DamperFractions(damper_fractions))
+        self.faults = ComponentFaults(faults)
+        self.damper_fractions = np.array(self.faults.damper_fractions)
         self.g = float(p.get("gravity_m_s2", 9.81))
         g = self.g
         self.contact = ContactParameters.from_config(p["contact"])
@@ -290,6 +304,7 @@ class CoachModel:
         self.elements = self._build_elements()
         self.bump_elements = self._bump_stop_elements()
         self._assemble()
+        self.sensors = self._sensor_layout()
 
     # -- kinematics ----------------------------------------------------------------------
 
@@ -369,39 +384,73 @@ class CoachModel:
                 tag = f"{i}{side}"
                 els += [
                     ForceElement(f"primary_long_{tag}", ws, bogie, pt, ex,
-                                 pri("k_longitudinal_N_m"), pri("c_longitudinal_Ns_m")),
+                                 pri("k_longitudinal_N_m"), pri("c_longitudinal_Ns_m"),
+                                 stiffness_component=f"primary.k_longitudinal.{tag}",
+                                 damping_component=f"primary.c_longitudinal.{tag}"),
                     ForceElement(f"primary_lat_{tag}", ws, bogie, pt, ey,
-                                 pri("k_lateral_N_m"), pri("c_lateral_Ns_m")),
+                                 pri("k_lateral_N_m"), pri("c_lateral_Ns_m"),
+                                 stiffness_component=f"primary.k_lateral.{tag}",
+                                 damping_component=f"primary.c_lateral.{tag}"),
                     ForceElement(f"primary_vert_spring_{tag}", ws, bogie, pt, ez,
-                                 pri("k_vertical_N_m"), 0.0, preload_N=pre_primary),
+                                 pri("k_vertical_N_m"), 0.0, preload_N=pre_primary,
+                                 stiffness_component=f"primary.k_vertical.{tag}"),
                     ForceElement(f"primary_damper_{tag}", ws, bogie, pt, ez, 0.0,
-                                 pri("c_vertical_Ns_m") * self.damper_fractions[DAMPERS.index(tag)]),
+                                 pri("c_vertical_Ns_m"),
+                                 damping_component=f"primary.c_vertical.{tag}"),
                 ]
         for k, bogie in enumerate(("bogie1", "bogie2"), start=1):
             x = self.bodies[bogie].x_m
             for side, sy in (("L", 1.0), ("R", -1.0)):
                 pt = (x, sy * self.y_secondary, self.h_secondary)
+                place = f"{bogie}.{'left' if side == 'L' else 'right'}"
                 els += [
                     ForceElement(f"secondary_long_{k}{side}", bogie, "carbody", pt, ex,
-                                 sec("k_longitudinal_N_m"), 0.0),
+                                 sec("k_longitudinal_N_m"), 0.0,
+                                 stiffness_component=f"secondary.k_longitudinal.{place}"),
                     ForceElement(f"secondary_lat_spring_{k}{side}", bogie, "carbody", pt, ey,
-                                 sec("k_lateral_N_m"), 0.0),
+                                 sec("k_lateral_N_m"), 0.0,
+                                 stiffness_component=f"secondary.k_lateral.{place}"),
                     ForceElement(f"secondary_vert_{k}{side}", bogie, "carbody", pt, ez,
                                  sec("k_vertical_N_m"), sec("c_vertical_Ns_m"),
-                                 preload_N=pre_secondary),
+                                 preload_N=pre_secondary,
+                                 stiffness_component=f"secondary.k_vertical.{place}",
+                                 damping_component=f"secondary.c_vertical.{place}"),
                 ]
             centre = (x, 0.0, self.h_secondary)
             els += [
                 ForceElement(f"secondary_lat_damper_{k}", bogie, "carbody", centre, ey, 0.0,
-                             sec("c_lateral_Ns_m")),
+                             sec("c_lateral_Ns_m"),
+                             damping_component=f"secondary.c_lateral.{bogie}"),
                 ForceElement(f"traction_rod_{k}", bogie, "carbody", (x, 0.0, self.h_rod), ex,
-                             _cfg_get(p, "traction_rod", "k_N_m"), _cfg_get(p, "traction_rod", "c_Ns_m")),
+                             _cfg_get(p, "traction_rod", "k_N_m"), _cfg_get(p, "traction_rod", "c_Ns_m"),
+                             stiffness_component=f"traction_rod.k.{bogie}",
+                             damping_component=f"traction_rod.c.{bogie}"),
                 ForceElement(f"secondary_yaw_bending_{k}", bogie, "carbody", centre, ez,
-                             2 * sec("k_yaw_bending_Nm_rad"), 0.0, rotational=True),
+                             2 * sec("k_yaw_bending_Nm_rad"), 0.0, rotational=True,
+                             stiffness_component=f"secondary.k_yaw_bending.{bogie}"),
                 ForceElement(f"anti_roll_bar_{k}", bogie, "carbody", centre, ex,
-                             sec("anti_roll_bar_Nm_rad"), 0.0, rotational=True),
+                             sec("anti_roll_bar_Nm_rad"), 0.0, rotational=True,
+                             stiffness_component=f"secondary.k_anti_roll.{bogie}"),
             ]
-        return els
+        return [self._degraded(e) for e in els]
+
+    def _degraded(self, e: ForceElement) -> ForceElement:
+        """The element with its stiffness and damping scaled by the faults that name them."""
+        k = self.faults.fraction(e.stiffness_component) if e.stiffness_component else 1.0
+        c = self.faults.fraction(e.damping_component) if e.damping_component else 1.0
+        if k == 1.0 and c == 1.0:
+            return e
+        return replace(e, stiffness=e.stiffness * k, damping=e.damping * c)
+
+    def _sensor_layout(self) -> SensorLayout:
+        """``vehicle.sensors`` as a :class:`~damperml.channels.SensorLayout`, its bodies checked."""
+        layout = SensorLayout.from_config(self.params["sensors"])
+        for sensor in layout:
+            for key, body in (("body", sensor.body), ("x_from", sensor.x_from)):
+                if body not in BODIES:
+                    raise ValueError(f"vehicle.sensors.{sensor.name}.{key} = {body!r}; "
+                                     f"expected one of {BODIES}")
+        return layout
 
     def _bump_stop_elements(self) -> list[ForceElement]:
         out = []
@@ -459,27 +508,32 @@ class CoachModel:
         self.M = np.diag(M)
         self.bump_rows = np.array([self.element_jacobian(e) for e in self.bump_elements])
 
-    def with_damper_fractions(self, damper_fractions: Any) -> CoachModel:
-        """The same coach with the eight primary vertical dampers at fractions of c_nom.
+    def with_faults(self, faults: Any) -> CoachModel:
+        """The same coach with other degraded components (nothing else degraded).
 
         Parameters
         ----------
-        damper_fractions : DamperFractions, mapping, sequence of 8 float or None
-            See :class:`damperml.scenarios.DamperFractions`.
+        faults : ComponentFaults, DamperFractions, mapping, sequence of 8 float or None
+            See :class:`damperml.scenarios.ComponentFaults`.
 
         Returns
         -------
         CoachModel
         """
+        return CoachModel(self.params, faults)
+
+    def with_damper_fractions(self, damper_fractions: Any) -> CoachModel:
+        """The same coach with the eight primary vertical dampers at fractions of c_nom
+        (the study's view of :meth:`with_faults`)."""
         return CoachModel(self.params, damper_fractions)
 
     @classmethod
-    def from_config(cls, cfg: Mapping, damper_fractions: Any = None) -> CoachModel:
+    def from_config(cls, cfg: Mapping, faults: Any = None) -> CoachModel:
         """Build from the ``vehicle`` config group (or a root config holding ``vehicle``)."""
         cfg = to_plain(cfg)
         if "vehicle" in cfg and "mass" not in cfg:
             cfg = cfg["vehicle"]
-        return cls(cfg, damper_fractions)
+        return cls(cfg, faults)
 
     # -- linearisation -------------------------------------------------------------------
 
@@ -623,10 +677,10 @@ def vehicle_config(name: str = "manchester_coach") -> dict:
     return to_plain(OmegaConf.merge(*parts))
 
 
-def load_vehicle(name: str = "manchester_coach", damper_fractions: Any = None) -> CoachModel:
+def load_vehicle(name: str = "manchester_coach", faults: Any = None) -> CoachModel:
     """Build a coach from ``conf/vehicle/<name>.yaml`` outside a Hydra app
-    (:func:`vehicle_config`)."""
-    return CoachModel(vehicle_config(name), damper_fractions)
+    (:func:`vehicle_config`); ``faults`` as :class:`CoachModel` takes them."""
+    return CoachModel(vehicle_config(name), faults)
 
 
 
@@ -635,47 +689,41 @@ def load_vehicle(name: str = "manchester_coach", damper_fractions: Any = None) -
 
 
 def sensor_matrices(model: CoachModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Linear maps from (q'', rail accelerations, inputs) to the 36 channels.
+    """Linear maps from (q'', rail accelerations, inputs) to the coach's sensors.
+
+    One row per sensor of ``model.sensors`` (:class:`~damperml.channels.SensorLayout`), in
+    its order: the acceleration of the sensor's point on its body, along its axis, in the
+    body's track-following frame. Built once per model and cached.
 
     Returns
     -------
-    Sq : ndarray (36, 26)
+    Sq : ndarray (n_sensors, 26)
         Point acceleration per unit generalised acceleration (body's own track frame).
-    Sr : ndarray (36, 8)
+    Sr : ndarray (n_sensors, 8)
         Per unit wheelset vertical/roll acceleration input (columns ws1_z, ws1_roll, ...).
-    Su : ndarray (36, 44)
-        Per unit input (picks the body's non-compensated acceleration for lateral channels).
+    Su : ndarray (n_sensors, 44)
+        Per unit input: a lateral sensor also reads its body's non-compensated acceleration
+        (the specific force of the curves, ``*_anc``).
     """
-    p = model.params.get("sensors", {})
-    y_ax = float(p.get("axlebox_y_m", model.y_primary))
-    y_fr = float(p.get("frame_y_m", model.b0))
-    z_fr = float(p.get("frame_z_m", model.h_bogie))
-    z_cb = float(p.get("carbody_z_m", 1.2))
-    Sq = np.zeros((len(CHANNELS), N_DOF))
-    Sr = np.zeros((len(CHANNELS), 8))
-    Su = np.zeros((len(CHANNELS), N_INPUT))
+    cached = getattr(model, "_sensor_matrix_cache", None)
+    if cached is not None:
+        return cached
+    n = len(model.sensors)
+    Sq = np.zeros((n, N_DOF))
+    Sr = np.zeros((n, 8))
+    Su = np.zeros((n, N_INPUT))
     rail_cols = [N_DOF + INPUT_NAMES.index(f"ws{i}_{k}") for i in range(1, 5) for k in ("z", "roll")]
-    for row, name in enumerate(CHANNELS):
-        loc, pt, d = name.split("_")
-        comp = 2 if d == "z" else 1
-        if loc == "carbody":
-            body = "carbody"
-            x = model.a_bogie if pt == "1" else -model.a_bogie
-            point = (x, 0.0, z_cb)
-        else:
-            i, side = int(pt[0]), pt[1]
-            sy = 1.0 if side == "L" else -1.0
-            x = model.bodies[f"ws{i}"].x_m
-            if loc == "axlebox":
-                body, point = f"ws{i}", (x, sy * y_ax, model.h_axle)
-            else:
-                body, point = ("bogie1" if i <= 2 else "bogie2"), (x, sy * y_fr, z_fr)
-        jac = model.point_jacobian(body, point, with_frame=False)[comp]
+    for row, sensor in enumerate(model.sensors):
+        dx, y, z = sensor.point_m
+        point = (model.bodies[sensor.x_from].x_m + dx, y, z)
+        comp = "xyz".index(sensor.axis)
+        jac = model.point_jacobian(sensor.body, point, with_frame=False)[comp]
         Sq[row] = jac[:N_DOF]
         Sr[row] = jac[rail_cols]
-        if d == "y":
-            Su[row, INPUT_NAMES.index(f"{body}_anc")] = 1.0
-    return Sq, Sr, Su
+        if sensor.axis == "y":
+            Su[row, INPUT_NAMES.index(f"{sensor.body}_anc")] = 1.0
+    model._sensor_matrix_cache = (Sq, Sr, Su)
+    return model._sensor_matrix_cache
 
 
 # -- eigen-analysis (section 6.2, Fig. 8 of Melnik et al.) ---------------------------------
