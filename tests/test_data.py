@@ -218,9 +218,9 @@ def test_save_dataset_skips_identical_refuses_different_and_checks_input(tmp_pat
     with pytest.raises(ValueError, match="lacks columns"):
         save_dataset(FeatureDataset(ds.X, ds.table.drop(columns="scenario"), ds.freqs_hz,
                                     ds.channels, "x", ""), tmp_path)
-    with pytest.raises(ValueError, match="channels"):
-        save_dataset(FeatureDataset(ds.X, ds.table, ds.freqs_hz, tuple(reversed(ds.channels)),
-                                    "x", ""), tmp_path)
+    with pytest.raises(ValueError, match="repeated names"):  # any order: the layout's
+        save_dataset(FeatureDataset(ds.X, ds.table, ds.freqs_hz,
+                                    ds.channels[:-1] + ds.channels[:1], "x", ""), tmp_path)
 
 
 @pytest.mark.parametrize("same", [True, False])
@@ -299,9 +299,9 @@ def test_load_errors(dataset_dir, tmp_path):
     _rewrite(d, X=X[:, :90])
     with pytest.raises(DatasetError, match="90 bins"):
         load_dataset(tmp_path, "bins")
-    d = _copy_dataset(src, tmp_path / "chans")
-    _rewrite(d, channels=list(CHANNELS[:-1]) + ["carbody_3_y"])
-    with pytest.raises(DatasetError, match="carbody_3_y"):
+    d = _copy_dataset(src, tmp_path / "chans")  # any unique names (a layout's), as many as X's
+    _rewrite(d, channels=list(CHANNELS[:-1]))
+    with pytest.raises(DatasetError, match="channels"):
         load_dataset(tmp_path, "chans")
     d = _copy_dataset(src, tmp_path / "hash")
     m = json.loads((d / "manifest.json").read_text())

@@ -25,10 +25,13 @@ signal everywhere.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+from damperml.io import load_config_group
 
 __all__ = [
     "AXES",
@@ -39,6 +42,7 @@ __all__ = [
     "SensorLayout",
     "SENSOR_KEYS",
     "channel_names",
+    "study_layout",
     "CHANNELS",
     "N_CHANNELS",
 ]
@@ -270,3 +274,22 @@ class SensorLayout(Sequence):
             raise ValueError(f"sensor layout: {len(found)} sensors match {what} "
                              f"({[self.names[i] for i in found]}); expected exactly one")
         return found[0]
+
+
+@functools.lru_cache(maxsize=1)
+def study_layout() -> SensorLayout:
+    """The study's 36-channel layout, as the default vehicle defines it.
+
+    ``vehicle.sensors`` of ``conf/vehicle/manchester_coach.yaml``: the layout of a run file that
+    records none (written before the layout was data) and of a bare 36-column array.
+
+    Raises
+    ------
+    ValueError
+        That layout is no longer the 36 channels of :data:`CHANNELS`.
+    """
+    layout = SensorLayout.from_config(load_config_group("vehicle", "manchester_coach")["sensors"])
+    if layout.names != CHANNELS:
+        raise ValueError("conf/vehicle/manchester_coach.yaml: its sensors are no longer the "
+                         "study's 36 channels (damperml.channels.CHANNELS)")
+    return layout

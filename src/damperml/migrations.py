@@ -15,7 +15,8 @@ are:
   only when a component other than the primary vertical dampers is degraded, so the study's
   scenarios keep one form).
 
-Nothing is rewritten: a schema-1 file stays as it is (its bytes, its content hash and every
+A schema-1 file records no layout; it holds the study's 36 channels, read with
+:func:`damperml.channels.study_layout`. Nothing is rewritten: a schema-1 file stays as it is (its bytes, its content hash and every
 dataset built from it), and a campaign planned now recognises it as the same run when its
 stored hash is the hash of :func:`inputs_v1` of the inputs planned now
 (``damperml.apps.simulate``). New files are written under schema 2. CHANGELOG.md lists the
@@ -29,9 +30,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from damperml.channels import CHANNELS, DIRECTIONS, WHEELS, SensorLayout
-from damperml.io import load_config_group
 
-__all__ = ["inputs_v1", "legacy_sensor_layout", "study_layout_v1"]
+__all__ = ["inputs_v1", "study_layout_v1"]
 
 
 def study_layout_v1(axlebox_y_m: float, frame_y_m: float, frame_z_m: float,
@@ -62,19 +62,6 @@ def study_layout_v1(axlebox_y_m: float, frame_y_m: float, frame_z_m: float,
                                         "tags": {"kind": "carbody", "bogie": k}}
     layout = SensorLayout.from_config(spec)
     assert layout.names == CHANNELS
-    return layout
-
-
-def legacy_sensor_layout() -> SensorLayout:
-    """The layout of a run file that does not record one (written under schema 1).
-
-    Those files all hold the study's 36 channels; their tags (what features and the bank
-    select by) are those of the default vehicle's layout, ``conf/vehicle/manchester_coach.yaml``.
-    """
-    layout = SensorLayout.from_config(load_config_group("vehicle", "manchester_coach")["sensors"])
-    if layout.names != CHANNELS:
-        raise ValueError("conf/vehicle/manchester_coach.yaml: its sensors are no longer the "
-                         "study's 36 channels, which run files without a recorded layout hold")
     return layout
 
 

@@ -6,7 +6,7 @@
 at least :data:`RUN_META_REQUIRED`. The meta's ``sensors`` records the sensor layout
 (:meth:`damperml.channels.SensorLayout.to_meta`); a file without it predates the layout as
 data and holds the study's 36 channels (:data:`damperml.channels.CHANNELS`,
-:func:`damperml.migrations.legacy_sensor_layout`). Files are written atomically (:func:`damperml.io.atomic_write`)
+:func:`damperml.channels.study_layout`). Files are written atomically (:func:`damperml.io.atomic_write`)
 and byte-for-byte reproducibly (fixed zip timestamps), so the same run gives the same file;
 :func:`run_input_hash` is the hash of everything that defines a run, by which the simulate
 stage skips runs that exist.
@@ -25,9 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from damperml.channels import CHANNELS, SensorLayout
+from damperml.channels import CHANNELS, SensorLayout, study_layout
 from damperml.io import atomic_write, canonical_json, jsonable
-from damperml.migrations import legacy_sensor_layout
 
 __all__ = [
     "HASH_SCHEMA",
@@ -129,10 +128,10 @@ class RunRecord:
     @property
     def layout(self) -> SensorLayout:
         """The sensor layout the run was recorded with (meta ``sensors``; a file that does not
-        record one holds the study's 36 channels: :func:`damperml.migrations.legacy_sensor_layout`)."""
+        record one holds the study's 36 channels: :func:`damperml.channels.study_layout`)."""
         if "sensors" in self.meta:
             return SensorLayout.from_meta(self.meta["sensors"])
-        return legacy_sensor_layout()
+        return study_layout()
 
     @property
     def sections(self) -> list[tuple[int, float, float]]:

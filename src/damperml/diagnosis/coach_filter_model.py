@@ -11,8 +11,9 @@ motion, which the axlebox accelerometers measure (``docs/coach_observer.md``).
   converted to time at the run's speed (:func:`rail_shaping_filter`); each wheelset's lateral
   displacement is the same with the alignment level ``A_a``, plus a random-walk bias for the
   curves' non-compensated acceleration on the axlebox lateral channels.
-* **Measurements**: the 18 vertical channels and the 8 axlebox lateral channels of
-  :data:`damperml.channels.CHANNELS` (:data:`MODEL_CHANNELS`).
+* **Measurements**: by default every vertical sensor of the coach's layout and the axlebox
+  lateral ones (:func:`model_channels`; for the study's 36 channels the 18 vertical and 8
+  axlebox lateral channels, :data:`MODEL_CHANNELS`), chosen by the sensors' tags and axes.
 * **Operating point**: the curve's quasi-static bump-stop state
   (:func:`quasi_static_bump_stops`).
 
@@ -33,7 +34,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from damperml.channels import CHANNELS, WHEELS
+from damperml.channels import WHEELS, SensorLayout, study_layout
+from damperml.components import corner_wheelset
 from damperml.lti import StateSpace, frequency_response
 from damperml.sim.irregularity import GermanSpectrum
 from damperml.sim.simulation import sensor_matrices
@@ -58,14 +60,26 @@ BODY_MODEL_DOFS: tuple[str, ...] = tuple(
 """The 18 degrees of freedom of the default model: carbody and bogie frames, 6 each."""
 
 
-VERTICAL_CHANNELS: tuple[str, ...] = tuple(c for c in CHANNELS if c.endswith("_z"))
-"""The 18 vertical acceleration channels (8 axlebox, 8 frame, 2 carbody)."""
+def vertical_channels(layout: SensorLayout) -> tuple[str, ...]:
+    """The vertical sensors of a layout, in its order (the study's: 8 axlebox, 8 frame,
+    2 carbody)."""
+    return tuple(layout.names[i] for i in layout.select(axis="z"))
 
 
-MODEL_CHANNELS: tuple[str, ...] = VERTICAL_CHANNELS + tuple(
-    c for c in CHANNELS if c.startswith("axlebox") and c.endswith("_y"))
-"""The 26 channels the default detector reads: the vertical ones and the axlebox lateral ones
-(the wheelsets' lateral motion, an input of the body model)."""
+def model_channels(layout: SensorLayout) -> tuple[str, ...]:
+    """The channels the default detector reads: the vertical sensors, then the axlebox
+    lateral ones (the wheelsets' lateral motion, an input of the body model)."""
+    return vertical_channels(layout) + tuple(
+        layout.names[i] for i in layout.select(kind="axlebox", axis="y"))
+
+
+def __getattr__(name: str) -> tuple[str, ...]:
+    # the study layout's channel sets, read from conf/ when first asked for, not at import
+    if name == "VERTICAL_CHANNELS":
+        return vertical_channels(study_layout())
+    if name == "MODEL_CHANNELS":
+        return model_channels(study_layout())
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def check_positive(name: str, value: float) -> float:
@@ -221,7 +235,9 @@ class CoachFilterModel:
     R : ndarray, shape (p, p)
         Covariance of the sampled measurement noise [(m/s^2)^2].
     channels : tuple of str
-        The measured channels (names of :data:`damperml.channels.CHANNELS`), rows of C.
+        The measured channels (sensor names of the coach's layout), rows of C.
+    channel_columns : tuple of int
+        Their columns in the coach's acceleration arrays (one per sensor of its layout).
     damper_fractions : ndarray, shape (8,)
         The hypothesis this model stands for (fractions of c_nom, :data:`DAMPERS` order).
     speed_kmh : float
@@ -233,11 +249,12 @@ class CoachFilterModel:
     channels: tuple[str, ...]
     damper_fractions: np.ndarray
     speed_kmh: float
+    channel_columns: tuple[int, ...] = ()
 
     @property
     def channel_index(self) -> np.ndarray:
-        """Columns of the 36-channel acceleration array that feed the filter."""
-        return np.array([CHANNELS.index(c) for c in self.channels])
+        """Columns of the coach's acceleration array that feed the filter."""
+        return np.array(self.channel_columns, dtype=int)
 
 
 def _bump_tangent(coach, d: np.ndarray) -> np.ndarray:
@@ -321,7 +338,7 @@ class _InputStates:
         return self.A.shape[0]
 
 
-def _check_model_arguments(dofs: tuple[str, ...], channels: tuple[str, ...],
+def _check_model_arguments(dofs: tuple[str, ...], channels: tuple[str, ...], layout: SensorLayout,
                            noise_levels: Mapping[str, float], sensor_noise_ms2: float) -> bool:
     """Validate the DOFs, channels and noise levels; True when the model is lateral too."""
     for d in dofs:
@@ -330,17 +347,20 @@ def _check_model_arguments(dofs: tuple[str, ...], channels: tuple[str, ...],
         if d.startswith("ws"):
             raise ValueError(f"dofs: {d!r} is a wheelset DOF; wheelsets follow the rails")
     for c in channels:
-        if c not in CHANNELS:
-            raise ValueError(f"channels: unknown channel {c!r}")
-        if c.endswith("_y") and not c.startswith("axlebox"):
+        if c not in layout.names:
+            raise ValueError(f"channels: unknown channel {c!r} (not a sensor of the coach's "
+                             f"layout: {', '.join(layout.names)})")
+        sensor = layout[layout.index(c)]
+        if sensor.axis == "x" or (sensor.axis == "y" and sensor.tags.get("kind") != "axlebox"):
             raise ValueError(f"channels: {c!r} is not supported (lateral body channels read "
-                             "the curves' non-compensated acceleration)")
+                             "the curves' non-compensated acceleration; longitudinal ones are "
+                             "not modelled)")
     for name, value in noise_levels.items():
         if not (np.isfinite(value) and value >= 0):
             raise ValueError(f"{name} must be >= 0, got {value!r}")
     check_positive("sensor_noise_ms2", sensor_noise_ms2)
     lateral = any(d.split("_")[1] in ("y", "yaw") for d in dofs)
-    if any(c.endswith("_y") for c in channels) and not lateral:
+    if any(layout[layout.index(c)].axis == "y" for c in channels) and not lateral:
         raise ValueError("channels: lateral axlebox channels need lateral body DOFs in dofs")
     return lateral
 
@@ -444,16 +464,18 @@ def _measurement_block(model, dofs: tuple[str, ...], channels: tuple[str, ...],
     nq = len(dofs)
     idx = [DOF_NAMES.index(d) for d in dofs]
     Sq, Sr, _ = sensor_matrices(model)
-    rows = [CHANNELS.index(c) for c in channels]
+    rows = [model.sensors.index(c) for c in channels]
     Sw = Sr[rows]  # per unit wheelset z/roll acceleration
     if lateral:
         Sw = np.hstack([Sw, Sq[np.ix_(rows, [DOF_NAMES.index(f"ws{i}_y") for i in range(1, 5)])]])
     U2 = inputs.motion[2]
     Cm = Sq[np.ix_(rows, idx)] @ body_acc + Sw @ np.hstack([np.zeros((U2.shape[0], 2 * nq)), U2])
     if lateral:  # axlebox lateral channels: + bias of their wheelset
-        for r, c in enumerate(channels):
-            if c.endswith("_y"):
-                Cm[r, 2 * nq + inputs.bias_states[int(c.split("_")[1][0]) - 1]] += 1.0
+        for r, row in enumerate(rows):
+            sensor = model.sensors[row]
+            if sensor.axis == "y":  # an axlebox (checked): its wheelset's bias
+                wheelset = corner_wheelset(sensor.tags["corner"])
+                Cm[r, 2 * nq + inputs.bias_states[wheelset - 1]] += 1.0
     return Cm
 
 
@@ -517,8 +539,9 @@ def coach_filter_model(coach, speed_kmh: float, damper_fractions: Any = None, *,
         Body degrees of freedom kept (None: :data:`BODY_MODEL_DOFS`; :data:`VERTICAL_DOFS`
         for the vertical-plane model); no wheelset DOF.
     channels : sequence of str, optional
-        Measured channels (None: :data:`MODEL_CHANNELS`); lateral frame and carbody
-        channels are not supported (they read the curves' non-compensated acceleration).
+        Measured channels, sensor names of ``coach.sensors`` (None:
+        :func:`model_channels` of the layout); lateral frame and carbody channels are not
+        supported (they read the curves' non-compensated acceleration).
     lateral_acc_ms2 : float, optional
         Quasi-static non-compensated lateral acceleration of the curve [m/s^2] (0: straight
         track; the carbody's lateral accelerometers read it). The model is linearised about
@@ -544,9 +567,9 @@ def coach_filter_model(coach, speed_kmh: float, damper_fractions: Any = None, *,
     if not isinstance(spectrum, GermanSpectrum):
         raise TypeError(f"spectrum must be a GermanSpectrum, got {spectrum!r}")
     dofs = BODY_MODEL_DOFS if dofs is None else tuple(dofs)
-    channels = MODEL_CHANNELS if channels is None else tuple(channels)
+    channels = model_channels(coach.sensors) if channels is None else tuple(channels)
     lateral = _check_model_arguments(
-        dofs, channels, {"model_error_acc": model_error_acc, "model_error_rot": model_error_rot,
+        dofs, channels, coach.sensors, {"model_error_acc": model_error_acc, "model_error_rot": model_error_rot,
                          "lateral_bias_rate": lateral_bias_rate}, sensor_noise_ms2)
     model = coach.with_damper_fractions(damper_fractions)
     lin = model.linearised(float(speed_kmh))
@@ -587,7 +610,8 @@ def coach_filter_model(coach, speed_kmh: float, damper_fractions: Any = None, *,
     system = StateSpace(A, B, Cm, state_names=state_names, input_names=noise_names,
                         output_names=channels)
     return CoachFilterModel(system, Q, R, channels, model.damper_fractions.copy(),
-                            float(speed_kmh))
+                            float(speed_kmh),
+                            tuple(model.sensors.index(c) for c in channels))
 
 
 __all__ = [
@@ -598,6 +622,8 @@ __all__ = [
     "CoachFilterModel",
     "check_positive",
     "coach_filter_model",
+    "model_channels",
+    "vertical_channels",
     "quasi_static_bump_stops",
     "rail_input_psd",
     "rail_shaping_filter",

@@ -44,9 +44,8 @@ import scipy.stats
 from numba import njit
 from threadpoolctl import threadpool_limits
 
-from damperml.channels import CHANNELS
 from damperml.diagnosis.coach_filter_model import (
-    MODEL_CHANNELS,
+    model_channels,
     check_positive,
     coach_filter_model,
 )
@@ -846,7 +845,7 @@ class KalmanFilterBank:
     Examples
     --------
     ``bank.assess(acc, speed_kmh=100, fs_hz=200, wavelength_min_m=5.0)`` with ``acc``
-    (T, 36) in CHANNELS order.
+    (T, n_sensors), one column per sensor of the coach's layout (``coach.sensors``).
     """
 
     DECISIONS = ("log_likelihood", "nis")
@@ -971,11 +970,13 @@ class KalmanFilterBank:
         return {h.name: h.category for h in self.hypotheses}
 
     def channel_index(self) -> np.ndarray:
-        """Columns of the 36-channel array the filters read (``model_options["channels"]``,
-        None: :data:`~damperml.diagnosis.coach_filter_model.MODEL_CHANNELS`)."""
+        """Columns of the coach's acceleration array the filters read
+        (``model_options["channels"]``, sensor names of ``coach.sensors``; None:
+        :func:`~damperml.diagnosis.coach_filter_model.model_channels` of the layout)."""
         channels = self.model_options.get("channels")
-        channels = MODEL_CHANNELS if channels is None else channels
-        return np.array([CHANNELS.index(c) for c in channels])
+        layout = self.coach.sensors
+        channels = model_channels(layout) if channels is None else channels
+        return np.array([layout.index(c) for c in channels])
 
     # -- filters ---------------------------------------------------------------------------
 
@@ -1112,8 +1113,8 @@ class KalmanFilterBank:
         of one batch (one speed, one noise level), whose nuisance filters are then built
         once (the bank's own filters use the record's own R per channel).
         """
-        channels = [CHANNELS[i] for i in self.channel_index()]
-        kinds = [c.split("_")[0] + "_" + c.rsplit("_", 1)[1] for c in channels]
+        layout = self.coach.sensors
+        kinds = [(layout[i].tags.get("kind", ""), layout[i].axis) for i in self.channel_index()]
         sigma = np.asarray(sigma_ms2, dtype=float)
         pooled = np.zeros_like(sigma)
         for kind in set(kinds):
@@ -1155,7 +1156,7 @@ class KalmanFilterBank:
         Parameters
         ----------
         acc : ndarray, shape (T, 36)
-            Accelerations [m/s^2] in :data:`damperml.channels.CHANNELS` order (only the
+            Accelerations [m/s^2], one column per sensor of ``coach.sensors`` (only the
             model's channels are read).
         speed_kmh : float
             The run's speed [km/h].
@@ -1243,8 +1244,10 @@ class KalmanFilterBank:
     def _scored_samples(self, acc: np.ndarray, speed_kmh: float, fs_hz: float,
                         score_mask: np.ndarray | None) -> np.ndarray:
         """Check a record's arguments; the mask of the samples scored (burn-in removed)."""
-        if acc.ndim != 2 or acc.shape[1] != len(CHANNELS):
-            raise ValueError(f"acc must have shape (T, {len(CHANNELS)}), got {acc.shape}")
+        n_sensors = len(self.coach.sensors)
+        if acc.ndim != 2 or acc.shape[1] != n_sensors:
+            raise ValueError(f"acc must have shape (T, {n_sensors}), one column per sensor of "
+                             f"the coach's layout, got {acc.shape}")
         check_positive("speed_kmh", speed_kmh)
         check_positive("fs_hz", fs_hz)
         mask = np.ones(acc.shape[0], dtype=bool) if score_mask is None else np.asarray(
@@ -1285,7 +1288,7 @@ class KalmanFilterBank:
         """The record's quasi-static lateral acceleration [m/s^2], rounded (0 unless curving)."""
         if not self.curving:
             return 0.0
-        body_y = [CHANNELS.index("carbody_1_y"), CHANNELS.index("carbody_2_y")]
+        body_y = list(self.coach.sensors.select(kind="carbody", axis="y"))
         anc = float(np.median(acc[mask][:, body_y].mean(axis=1)))
         return self.curving_step_ms2 * round(anc / self.curving_step_ms2)
 
@@ -1392,6 +1395,10 @@ def assess_record(bank: KalmanFilterBank, record, sections: Sequence[int] | None
         A requested section the run does not have.
     """
     meta = record.meta
+    if record.channels != bank.coach.sensors.names:
+        differ = sorted(set(record.channels) ^ set(bank.coach.sensors.names)) or "their order"
+        raise ValueError(f"run {record.run_id}: its sensors differ from the layout of the coach "
+                         f"the bank observes ({differ}); build the bank on that vehicle's config")
     secs = record.sections
     known = {n for n, _, _ in secs}
     wanted = sorted(known) if sections is None else [int(s) for s in sections]

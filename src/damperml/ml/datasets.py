@@ -29,7 +29,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from damperml.channels import CHANNELS
 from damperml.io import (
     canonical_json,
     current_umask,
@@ -242,17 +241,13 @@ def _channel_mismatch(channels: Sequence[str]) -> str | None:
     """What is wrong with a dataset's column names, or None.
 
     The columns are the features config's (:meth:`damperml.ml.features.FeatureConfig.columns`):
-    the 36 :data:`CHANNELS` for PSD features, named transmissibility columns otherwise. They must
-    be unique and non-empty; the 36 channels must keep their fixed order."""
+    the runs' sensors (their layout's order) for PSD features, named transmissibility columns
+    otherwise. They must be unique and non-empty."""
     names = tuple(channels)
     if not names or any(not n for n in names):
         return f"empty column name in {list(names)}"
     if len(set(names)) != len(names):
         return f"repeated names {sorted({n for n in names if names.count(n) > 1})}"
-    if set(names) == set(CHANNELS) and names != CHANNELS:
-        return "the 36 channels are out of the order of damperml.channels.CHANNELS"
-    if set(names) & set(CHANNELS) and set(names) != set(CHANNELS):
-        return f"a partial channel set (differing names {sorted(set(names) ^ set(CHANNELS))})"
     return None
 
 
@@ -370,10 +365,10 @@ def save_dataset(
     Parameters
     ----------
     ds : FeatureDataset
-        ``X`` (N, n_bins, 36) (cast to float32; NaN is stored as it is), ``table`` with
-        :data:`TABLE_REQUIRED` columns and ``sample`` = 0 .. N-1 (a missing ``sample``
-        column is added), ``freqs_hz`` (n_bins,) [Hz], ``channels`` equal to
-        :data:`damperml.channels.CHANNELS`; ``features_config`` and ``source_runs`` go to the
+        ``X`` (N, n_bins, n_columns) (cast to float32; NaN is stored as it is), ``table``
+        with :data:`TABLE_REQUIRED` columns and ``sample`` = 0 .. N-1 (a missing ``sample``
+        column is added), ``freqs_hz`` (n_bins,) [Hz], ``channels`` the n_columns unique
+        column names (the runs' sensors, or the feature columns); ``features_config`` and ``source_runs`` go to the
         manifest (None: ``features_config`` null, no ``source_runs``).
     features_dir : path-like
         The features directory (``data/features``), created if missing.
@@ -388,7 +383,7 @@ def save_dataset(
     Raises
     ------
     ValueError
-        Bad version name; channels other than ``CHANNELS``; missing table columns; a
+        Bad version name; empty or repeated column names; missing table columns; a
         ``sample`` column that is not 0 .. N-1 (e.g. a :meth:`FeatureDataset.select` subset:
         renumber it first).
     FileExistsError
@@ -506,8 +501,8 @@ def load_dataset(features_dir: str | os.PathLike, version: str) -> FeatureDatase
 
     Checks, in order: the version exists; the manifest parses and has the known format; the
     files exist with the recorded sizes (truncation) and sha256 hashes (modification); ``X``
-    is float32 with as many bins as ``freqs_hz`` and the channels of
-    :data:`damperml.channels.CHANNELS`; the table has the required columns and one row per
+    is float32 with as many bins as ``freqs_hz`` and columns as ``channels`` (unique names);
+    the table has the required columns and one row per
     ``X`` row; the content hash matches; the manifest's ``version`` is the directory's name.
 
     Parameters

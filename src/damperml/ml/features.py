@@ -66,7 +66,7 @@ import pandas as pd
 from scipy import fft as sp_fft
 from scipy import signal
 
-from damperml.channels import CHANNELS
+from damperml.channels import CHANNELS, SensorLayout
 from damperml.ml.datasets import FeatureDataset, check_version_name, save_dataset
 from damperml.ml.transmissibility import (
     LOG10_REFERENCES,
@@ -802,20 +802,22 @@ def window_features(
     acc: np.ndarray,
     fs_hz: float,
     cfg: FeatureConfig | Mapping = FeatureConfig(),
-    channels: Sequence[str] | None = None,
+    channels: Sequence[str] | SensorLayout | None = None,
 ) -> tuple[np.ndarray, float]:
     """The features of one record (a section or window of a run) of the configured kind.
 
     Parameters
     ----------
     acc : ndarray, shape (n, n_channels)
-        Uniformly sampled accelerations [m/s^2]; kind ``transmissibility`` needs the 36
-        channels of :data:`damperml.channels.CHANNELS` in that order.
+        Uniformly sampled accelerations [m/s^2].
     fs_hz : float
         Sampling rate [Hz].
     cfg : FeatureConfig or mapping
-    channels : sequence of str, optional
-        Column names of ``acc`` (as :func:`binned_psd`).
+    channels : SensorLayout or sequence of str, optional
+        The sensors of ``acc``'s columns (a run's :attr:`~damperml.runs.RunRecord.layout`),
+        or their names (as :func:`binned_psd`). Kind ``transmissibility`` pairs the axlebox
+        and frame sensors by their tags, so it needs a layout; bare names (or none) mean the
+        study's 36 channels (:func:`damperml.channels.study_layout`).
 
     Returns
     -------
@@ -832,7 +834,7 @@ def window_features(
     ValueError
         As :func:`binned_psd` or
         :func:`damperml.ml.transmissibility.transmissibility_features`; kind
-        ``transmissibility`` with channels other than ``CHANNELS``.
+        ``transmissibility`` with bare channel names other than ``CHANNELS``.
 
     Examples
     --------
@@ -846,19 +848,22 @@ def window_features(
     ((20, 42), True, 0.5)
     """
     cfg = FeatureConfig.from_mapping(cfg)
+    layout = channels if isinstance(channels, SensorLayout) else None
+    names = layout.names if layout is not None else channels
     if cfg.kind == "psd":
-        b = binned_psd(acc, fs_hz, cfg, channels=channels)
+        b = binned_psd(acc, fs_hz, cfg, channels=names)
         return b.values, b.resolution_hz
     if cfg.kind == "log_psd":
-        b = binned_psd(acc, fs_hz, cfg, channels=channels, normalise=False)
+        b = binned_psd(acc, fs_hz, cfg, channels=names, normalise=False)
         return (log10_psd(b.values, floor=cfg.log_psd.floor, reference=cfg.log_psd.reference),
                 b.resolution_hz)
-    if channels is not None and tuple(channels) != CHANNELS:
-        raise ValueError("kind = 'transmissibility' pairs axlebox and frame channels by name: "
-                         "channels must be damperml.channels.CHANNELS in that order")
+    if layout is None and names is not None and tuple(names) != CHANNELS:
+        raise ValueError("kind = 'transmissibility' pairs axlebox and frame sensors by their "
+                         "tags: pass the run's SensorLayout as channels (bare names must be "
+                         "damperml.channels.CHANNELS in that order)")
     settings = cfg.transmissibility
     values, _ = transmissibility_features(
-        acc, fs_hz, bands_hz=band_edges_hz(cfg.bin_width_hz, cfg.n_bins),
+        acc, fs_hz, layout=layout, bands_hz=band_edges_hz(cfg.bin_width_hz, cfg.n_bins),
         segment_s=cfg.welch.segment_s, overlap=cfg.welch.overlap, detrend=cfg.welch.detrend,
         window=cfg.welch.window, coherence=settings.coherence, ratios=settings.ratios,
     )
@@ -945,6 +950,8 @@ def analysis_windows(
 
 _META_RESERVED = {"run_id", "campaign", "scenario", "category", "damper_fractions", "speed_kmh",
                   "seed", "sections", "fs_hz", "run_format",
+                  # how the inputs are identified, not what the run is
+                  "hash_schema",
                   # what the file holds, not what the run is: the same run, the same rows
                   "contact_outputs"}
 
@@ -1009,6 +1016,7 @@ def run_features(record: RunRecord, cfg: FeatureConfig | Mapping) -> tuple[np.nd
     }
     faults = {f"fault_{k}": f for k, f in fractions.as_dict().items()}
     extras = _scalar_meta(meta)
+    layout = record.layout
     Xs, rows = [], []
     for w in analysis_windows(record.sections, cfg.windows, cfg.sections):
         i0, i1 = np.searchsorted(d, [w.start_m, w.end_m], side="left")
@@ -1017,8 +1025,7 @@ def run_features(record: RunRecord, cfg: FeatureConfig | Mapping) -> tuple[np.nd
                         "(< %.1f s): skipped", record.run_id, w.section, w.window, w.start_m,
                         w.end_m, i1 - i0, cfg.min_record_s)
             continue
-        values, resolution_hz = window_features(record.acc[i0:i1], fs, cfg,
-                                                channels=record.channels)
+        values, resolution_hz = window_features(record.acc[i0:i1], fs, cfg, channels=layout)
         Xs.append(values)
         rows.append({**base, "section": w.section, "window": w.window,
                      "start_m": float(d[i0]), "end_m": float(d[i1 - 1]),
@@ -1073,10 +1080,18 @@ def build_dataset(
     blocks: list[np.ndarray] = []
     rows: list[dict] = []
     sources: dict[str, str] = {}
+    channels: tuple[str, ...] | None = None  # the first run's: every run must have them
     for p in progress(paths) if progress else paths:
         record = read_run(p)
         if record.run_id in sources:
             raise ValueError(f"run_paths: run_id {record.run_id!r} appears twice (at {p})")
+        if channels is None:
+            channels = record.channels
+        elif record.channels != channels:
+            differ = sorted(set(record.channels) ^ set(channels)) or "the same names in another order"
+            raise ValueError(f"run {record.run_id!r} ({p}) has another sensor layout than the "
+                             f"dataset's first run {next(iter(sources))!r}: {differ}; one dataset "
+                             "holds runs of one layout (build one per vehicle layout)")
         sources[record.run_id] = record.content_hash
         X_run, rows_run = run_features(record, cfg)
         blocks.append(X_run)
@@ -1090,7 +1105,7 @@ def build_dataset(
     # the channel axis holds the feature columns: the 36 channels, or the transmissibility
     # quantities; the manifest stores them and the features config
     ds = FeatureDataset(
-        X=X, table=table, freqs_hz=cfg.freqs_hz, channels=cfg.columns(CHANNELS),
+        X=X, table=table, freqs_hz=cfg.freqs_hz, channels=cfg.columns(channels),
         version=version, content_hash="", features_config=cfg.to_dict(),
         source_runs=dict(sorted(sources.items())),
     )

@@ -66,6 +66,7 @@ on a linear scale, ``log10_standardised`` removes each channel's level).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -74,7 +75,7 @@ import numpy as np
 from scipy import fft as sp_fft
 from scipy import signal
 
-from damperml.channels import CHANNELS, DIRECTIONS, WHEELS
+from damperml.channels import DIRECTIONS, WHEELS, SensorLayout, study_layout
 
 __all__ = [
     "DEFAULT_BAND_EDGES_HZ",
@@ -85,6 +86,7 @@ __all__ = [
     "FrequencyResponse",
     "band_edges_hz",
     "band_means",
+    "corner_pairs",
     "frequency_response",
     "log10_psd",
     "transmissibility_columns",
@@ -404,18 +406,27 @@ def _segment(n: int, fs_hz: float, segment_s: float, overlap: float) -> tuple[in
 # --------------------------------------------------------------------------------------------
 
 
-def _corner_pairs() -> tuple[list[int], list[int], list[str]]:
-    # per direction, wheel by wheel: axlebox column, frame column above it, "z_1L" label
-    x_idx, y_idx, labels = [], [], []
+@functools.lru_cache(maxsize=16)  # once per layout, not once per window
+def corner_pairs(layout: SensorLayout) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The columns of each corner's axlebox and of the bogie frame above it, by tag.
+
+    Per direction (``z``, then ``y``), wheel by wheel (``1L``, ``1R``, ...): the sensor tagged
+    ``kind: axlebox`` and the one tagged ``kind: frame`` at that ``corner`` and axis.
+
+    Raises
+    ------
+    ValueError
+        The layout lacks one of these 32 sensors, or has two for one place.
+    """
+    x_idx, y_idx = [], []
     for d in DIRECTIONS:
         for w in WHEELS:
-            x_idx.append(CHANNELS.index(f"axlebox_{w}_{d}"))
-            y_idx.append(CHANNELS.index(f"frame_{w}_{d}"))
-            labels.append(f"{d}_{w}")
-    return x_idx, y_idx, labels
+            x_idx.append(layout.one(kind="axlebox", corner=w, axis=d))
+            y_idx.append(layout.one(kind="frame", corner=w, axis=d))
+    return tuple(x_idx), tuple(y_idx)
 
 
-_AXLEBOX_COLUMNS, _FRAME_COLUMNS, _CORNERS = _corner_pairs()
+_CORNERS = [f"{d}_{w}" for d in DIRECTIONS for w in WHEELS]  # column labels: "z_1L", ...
 _N_WHEELSETS = len(WHEELS) // 2
 
 
@@ -453,6 +464,7 @@ def transmissibility_features(
     acc: np.ndarray,
     fs_hz: float,
     *,
+    layout: SensorLayout | None = None,
     bands_hz: Sequence[float] | np.ndarray = DEFAULT_BAND_EDGES_HZ,
     segment_s: float = DEFAULT_SEGMENT_S,
     overlap: float = 0.5,
@@ -465,11 +477,15 @@ def transmissibility_features(
 
     Parameters
     ----------
-    acc : ndarray, shape (n, 36)
-        Accelerations [m/s^2] in :data:`damperml.channels.CHANNELS` order (one section or
-        window of a run).
+    acc : ndarray, shape (n, n_sensors)
+        Accelerations [m/s^2], one column per sensor of ``layout`` (one section or window of
+        a run).
     fs_hz : float
         Sampling rate [Hz].
+    layout : SensorLayout, optional
+        The columns of ``acc``; the axlebox and frame sensors are paired by their tags
+        (:func:`corner_pairs`). Default: the study's 36 channels
+        (:func:`damperml.channels.study_layout`).
     bands_hz : sequence of float, shape (n_bands + 1,)
         Strictly increasing band edges [Hz], the last at most the Nyquist frequency; bands
         are ``[edge_i, edge_{i+1})``. Default 0, 1, ..., 20 Hz; see :func:`band_edges_hz`.
@@ -497,7 +513,7 @@ def transmissibility_features(
     Raises
     ------
     ValueError
-        ``acc`` not (n, 36) or holding NaN/inf, ``fs_hz`` not > 0, bad band edges (e.g.
+        ``acc`` not (n, len(layout)) or holding NaN/inf, a layout without the 32 corner sensors, ``fs_hz`` not > 0, bad band edges (e.g.
         above Nyquist), bad Welch settings, or ``segment_s`` longer than the record.
 
     Examples
@@ -510,18 +526,20 @@ def transmissibility_features(
     ((20, 42), True, True)
     """
     x = np.asarray(acc, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] != len(CHANNELS):
-        raise ValueError(f"acc has shape {np.shape(acc)}; expected (n, {len(CHANNELS)}) in "
-                         "CHANNELS order")
+    layout = study_layout() if layout is None else layout
+    if x.ndim != 2 or x.shape[1] != len(layout):
+        raise ValueError(f"acc has shape {np.shape(acc)}; expected (n, {len(layout)}), one "
+                         "column per sensor of the layout")
+    axlebox_columns, frame_columns = corner_pairs(layout)
     _check_rate(fs_hz)
     edges = _check_band_edges(bands_hz, fs_hz)
     if not np.all(np.isfinite(x)):
         row, col = np.argwhere(~np.isfinite(x))[0]
         raise ValueError(f"acc holds {int((~np.isfinite(x)).sum())} NaN or inf samples "
-                         f"(first at sample {row}, channel {CHANNELS[col]})")
+                         f"(first at sample {row}, channel {layout.names[col]})")
     nperseg, _ = _segment(x.shape[0], fs_hz, segment_s, overlap)
     response = frequency_response(
-        x[:, _AXLEBOX_COLUMNS], x[:, _FRAME_COLUMNS], fs_hz, segment_s=segment_s,
+        x[:, list(axlebox_columns)], x[:, list(frame_columns)], fs_hz, segment_s=segment_s,
         overlap=overlap, detrend=detrend, window=window,
         nfft=_grid_nfft(fs_hz, nperseg, float(np.min(np.diff(edges)))),
         max_freq_hz=float(edges[-1]) * (1 + 1e-12),
