@@ -72,6 +72,7 @@ __all__ = [
     "plot_conicity",
     "rigid_creepages",
     "sample_profile",
+    "share_load",
     "solve_wheelset",
 ]
 
@@ -567,6 +568,97 @@ def rigid_creepages(point: ContactPoint, speed_m_s: float, centre_velocity: Sequ
     e_s = np.cross(e_n, e_x)
     rolling = speed_m_s - 0.5 * float(v @ e_x)
     return (float(v @ e_x) / rolling, float(v @ e_s) / rolling, float(omega @ e_n) / rolling)
+
+
+def share_load(points: Sequence[ContactPoint], vertical_load_N: float,
+               shear_modulus_Pa: float = 82.0e9, poisson_ratio: float = 0.28,
+               lateral_forces_N: Sequence[float] | None = None) -> tuple[float, np.ndarray]:
+    """Share one wheel's vertical load between its candidate patches by their Hertz approach.
+
+    The wheel is lowered rigidly by ``d`` below the pose at which the ``points`` were found.
+    A patch whose gap is below ``d`` has the normal approach ``(d - gap) cos(delta)`` and, by
+    Hertz on its own curvatures (:func:`damperml.sim.hertz.hertz_unit_constants`, the lateral
+    curvature floored at :data:`MIN_LATERAL_CURVATURE_PER_M` as in the table), carries
+    ``N = ((d - gap) cos(delta) / d1)^1.5``; ``d`` is the root of the vertical balance::
+
+        sum_i N_i cos(delta_i) + s F_s,i sin(delta_i) = Q        (s = +1 left, -1 right)
+
+    (the lateral creep force along ``e_s = e_n x e_x`` has the vertical component
+    ``s sin(delta) F_s``). It is the load sharing of the simulator's real-profile contact
+    (docs/vehicle.md, "Contact from real profiles", step 3, on the table's rows) for points at
+    any pose, so that a two-patch case of the Manchester benchmark (A-2.2, right wheel at 5 mm:
+    flange root and tread, docs/contact.md) can be loaded as two patches.
+
+    Parameters
+    ----------
+    points : sequence of ContactPoint
+        Candidate patches of one wheel at one pose (:meth:`WheelsetGeometry.wheel_contact`);
+        a point that is not a local minimum of the gap (``local_minimum`` False: the other
+        region's contact zone running on) carries nothing.
+    vertical_load_N : float
+        Q [N], the vertical force the wheel presses on its rail, > 0.
+    shear_modulus_Pa, poisson_ratio : float
+        Material of wheel and rail, for Hertz.
+    lateral_forces_N : sequence of float, optional
+        Lateral creep force ``F_s`` on the wheel per point [N] (default 0): its vertical
+        component takes a share of ``Q``.
+
+    Returns
+    -------
+    penetration_m : float
+        ``d`` [m], the vertical lowering below the points' pose (at least the smallest gap).
+    normal_forces_N : numpy.ndarray
+        ``N_i`` [N] per point (0 where ``gap_i >= d``).
+
+    Raises
+    ------
+    ValueError
+        No point, a non-positive load, mixed sides, no point that is a local minimum, or a
+        ``lateral_forces_N`` of another length; a load the lateral forces already carry.
+    """
+    if not points:
+        raise ValueError("points: expected at least one ContactPoint")
+    if not (math.isfinite(vertical_load_N) and vertical_load_N > 0.0):
+        raise ValueError(f"vertical_load_N = {vertical_load_N!r}: expected > 0")
+    if len({p.side for p in points}) != 1:
+        raise ValueError("points: expected the patches of one wheel (one side)")
+    if lateral_forces_N is None:
+        lateral_forces_N = [0.0] * len(points)
+    if len(lateral_forces_N) != len(points):
+        raise ValueError(f"lateral_forces_N: {len(lateral_forces_N)} values for "
+                         f"{len(points)} points")
+    s = 1.0 if points[0].side == 0 else -1.0
+    bearing = [i for i, p in enumerate(points) if p.local_minimum]
+    if not bearing:
+        raise ValueError("points: none is a local minimum of the gap (no contact of its own)")
+    gap = np.array([points[i].gap_m for i in bearing])
+    cos_d = np.array([math.cos(points[i].contact_angle_rad) for i in bearing])
+    d1 = np.array([hertz_unit_constants(points[i].curvature_x_per_m,
+                                        max(points[i].curvature_y_per_m,
+                                            MIN_LATERAL_CURVATURE_PER_M),
+                                        shear_modulus_Pa, poisson_ratio)[2] for i in bearing])
+    load = vertical_load_N - s * sum(f * math.sin(p.contact_angle_rad)
+                                     for f, p in zip(lateral_forces_N, points))
+    if not load > 0.0:
+        raise ValueError(f"vertical_load_N = {vertical_load_N!r}: the lateral forces' vertical "
+                         f"components already carry it (net {load!r} N)")
+    # sum_i cos_i (k_i (d - gap_i)^+)^1.5 = load, k_i = cos_i / d1_i: increasing and convex in d,
+    # so Newton from above (the first-touching patch bearing alone) converges monotonically
+    k = cos_d / d1
+    first = int(np.argmin(gap))
+    d = float(gap[first] + (load / cos_d[first]) ** (2.0 / 3.0) / k[first])
+    for _ in range(100):
+        e = np.clip(d - gap, 0.0, None)
+        base = k * e
+        f = float(np.sum(cos_d * base ** 1.5)) - load
+        df = float(np.sum(1.5 * cos_d * k * np.sqrt(base)))
+        step = f / df
+        d -= step
+        if abs(step) <= 1e-15 + 1e-12 * abs(d - gap[first]):
+            break
+    normal = np.zeros(len(points))
+    normal[bearing] = (k * np.clip(d - gap, 0.0, None)) ** 1.5
+    return d, normal
 
 
 @dataclass(frozen=True, eq=False)
