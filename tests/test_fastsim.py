@@ -1,4 +1,5 @@
-"""FASTSIM against Kalker's linear theory at small creepage and mu N at large; Kalker's table."""
+"""FASTSIM against Kalker's linear theory at small creepage, the simplified theory's strip solution
+in partial slip (a creep stiffness off by 1 % fails it) and mu N at large; Kalker's table."""
 
 from __future__ import annotations
 
@@ -111,6 +112,69 @@ def test_kernel_is_the_wrapper_without_checks():
     c11, c22, c23 = kalker_coefficients(6 / 4.4, NU)
     assert fastsim_kernel(1e-3, -2e-3, 0.3, 6e-3, 4.4e-3, N, MU, G, c11, c22, c23, 20, 20,
                           True) == fastsim(1e-3, -2e-3, 0.3, 6e-3, 4.4e-3, N, MU, G, NU)
+
+
+# -- partial slip: the simplified theory's strip solution ----------------------------------------
+
+CIRCLE_C11, CIRCLE_C22 = 4.12, 3.67
+"""Kalker (1990) Table E3 at a/b = 1, nu = 0.25, typed in: a reference that no change of the
+model's coefficients or flexibilities moves."""
+
+PARTIAL_SLIP_CREEPAGES = (3e-4, 6e-4, 1e-3, 2e-3)
+"""Pure longitudinal or lateral creepages on the circle below: 0.14-0.75 mu N, partial slip."""
+
+
+def strip_theory_force(creepage: float, a: float, b: float, normal_force: float, mu: float,
+                       coefficient: float, shear_modulus: float, n_strips: int = 20000) -> float:
+    """The force [N] (magnitude, opposing the creepage) of Kalker's simplified theory for a
+    pure longitudinal (or, with C22, lateral) creepage on an ellipse with the parabolic
+    traction bound, in closed form per strip and summed over ``n_strips`` strips.
+
+    On the strip of half-length h (at lateral y) the traction grows from the leading edge
+    x = h as p = k (h - x), k = creepage / L, L = 8 a / (3 C G); the bound is
+    mu p0 (h^2 - x^2) / a^2 with p0 = 2 N / (pi a b). They meet where h + x = s = k a^2 / (mu p0)
+    (the same on every strip): adhesion over the length u = 2h - s ahead of it (u = 0 where
+    s >= 2h, full slip), sliding on the bound behind it. The strip carries
+    k u^2 / 2 + mu p0 / a^2 (h^2 (x* + h) - (x*^3 + h^3) / 3), x* = h - u.
+    """
+    p0 = 2.0 * normal_force / (math.pi * a * b)
+    k = creepage * 3.0 * coefficient * shear_modulus / (8.0 * a)
+    s = k * a * a / (mu * p0)
+    y = -b + (np.arange(n_strips) + 0.5) * 2.0 * b / n_strips
+    h = a * np.sqrt(1.0 - (y / b) ** 2)
+    u = np.where(s < 2.0 * h, 2.0 * h - s, 0.0)
+    xs = h - u
+    strip = 0.5 * k * u * u + mu * p0 / (a * a) * (h * h * (xs + h) - (xs ** 3 + h ** 3) / 3.0)
+    return float(strip.sum() * 2.0 * b / n_strips)
+
+
+def strip_theory_errors(stiffness_scale: float = 1.0, n: int = 20) -> float:
+    """The largest relative difference between FASTSIM (``n`` x ``n``, creep stiffness scaled
+    by ``stiffness_scale``: 1 is the model) and the strip solution, over
+    :data:`PARTIAL_SLIP_CREEPAGES`, longitudinal and lateral, on a 5 mm circle at 50 kN."""
+    a = b = 5e-3
+    worst = 0.0
+    for axis, coefficient in ((0, CIRCLE_C11), (1, CIRCLE_C22)):
+        for creepage in PARTIAL_SLIP_CREEPAGES:
+            creep = [0.0, 0.0, 0.0]
+            creep[axis] = creepage
+            force = -fastsim(*creep, a, b, N, MU, G * stiffness_scale, 0.25, nx=n, ny=n)[axis]
+            exact = strip_theory_force(creepage, a, b, N, MU, coefficient, G)
+            worst = max(worst, abs(force / exact - 1.0))
+    return worst
+
+
+def test_partial_slip_is_the_simplified_theorys_strip_solution():
+    # measured 0.26 % on the default 20 x 20 grid, 0.04 % on 80 x 80 (second order)
+    assert strip_theory_errors() < 5e-3
+    assert strip_theory_errors(n=80) < 1e-3
+
+
+@pytest.mark.parametrize("stiffness_scale", [0.9, 0.99, 1.01, 1.1])
+def test_a_creep_stiffness_off_by_one_percent_fails_the_strip_check(stiffness_scale):
+    # the check's sensitivity, proven: FASTSIM with its flexibilities scaled (measured 0.5-1.2 %
+    # off at 1 %, 5.5-9.7 % at 10 %) fails the 0.5 % of the test above
+    assert strip_theory_errors(stiffness_scale) > 5e-3
 
 
 @pytest.mark.parametrize("g, c_ref", [
