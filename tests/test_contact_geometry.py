@@ -23,6 +23,7 @@ from conftest import CONTACT_BENCHMARK_DIR, needs_contact_benchmark
 
 from damperml.io import PROJECT_ROOT
 from damperml.sim.contact_geometry import (
+    MIN_LATERAL_CURVATURE_PER_M,
     PATCH_FIELDS,
     WHEELSET_FIELDS,
     ContactTable,
@@ -140,7 +141,7 @@ def loaded_wheel(points, creepages, fz_N: float, stiffness_scale: float = 1.0) -
                 patches.append({"fn": 0.0, "fx": 0.0, "fs": 0.0, "a": 0.0, "b": 0.0,
                                 "approach": 0.0})
                 continue
-            curv_y = max(point.curvature_y_per_m, 0.5)
+            curv_y = max(point.curvature_y_per_m, MIN_LATERAL_CURVATURE_PER_M)
             a, b, approach, _ = hertz_ellipse(point.curvature_x_per_m, curv_y, n, G, NU)
             fx, fs, _ = fastsim(*creep, a, b, n, MU, G * stiffness_scale, NU)
             patches.append({"fn": n, "fx": fx, "fs": fs, "a": a, "b": b,
@@ -596,8 +597,9 @@ def test_share_load_balances_the_wheel_load_at_one_penetration(geometry):
                        for n, p, f_s in zip(normal, points, f))  # s = -1: the right wheel
         assert vertical == pytest.approx(load, rel=1e-12)
         for n, p in zip(normal, points):  # one rigid lowering d, Hertz's approach per patch
-            _, _, approach, _ = hertz_ellipse(p.curvature_x_per_m,
-                                              max(p.curvature_y_per_m, 0.5), n, G, NU)
+            _, _, approach, _ = hertz_ellipse(
+                p.curvature_x_per_m, max(p.curvature_y_per_m, MIN_LATERAL_CURVATURE_PER_M), n,
+                G, NU)
             assert (d - p.gap_m) * math.cos(p.contact_angle_rad) == pytest.approx(approach,
                                                                                  rel=1e-9)
     with pytest.raises(ValueError, match="vertical_load_N"):
