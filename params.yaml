@@ -192,10 +192,386 @@ vehicle:
     saturation: shen_hedrick_elkins
   gravity_m_s2: 9.81
   sensors:
-    axlebox_y_m: 1.0
-    frame_y_m: 0.75
-    frame_z_m: 0.6
-    carbody_z_m: 1.2
+    axlebox_1L_z:
+      body: ws1
+      point_m:
+      - 0.0
+      - 1.0
+      - 0.46
+      axis: z
+      tags:
+        kind: axlebox
+        corner: 1L
+    axlebox_1L_y:
+      body: ws1
+      point_m:
+      - 0.0
+      - 1.0
+      - 0.46
+      axis: 'y'
+      tags:
+        kind: axlebox
+        corner: 1L
+    axlebox_1R_z:
+      body: ws1
+      point_m:
+      - 0.0
+      - -1.0
+      - 0.46
+      axis: z
+      tags:
+        kind: axlebox
+        corner: 1R
+    axlebox_1R_y:
+      body: ws1
+      point_m:
+      - 0.0
+      - -1.0
+      - 0.46
+      axis: 'y'
+      tags:
+        kind: axlebox
+        corner: 1R
+    axlebox_2L_z:
+      body: ws2
+      point_m:
+      - 0.0
+      - 1.0
+      - 0.46
+      axis: z
+      tags:
+        kind: axlebox
+        corner: 2L
+    axlebox_2L_y:
+      body: ws2
+      point_m:
+      - 0.0
+      - 1.0
+      - 0.46
+      axis: 'y'
+      tags:
+        kind: axlebox
+        corner: 2L
+    axlebox_2R_z:
+      body: ws2
+      point_m:
+      - 0.0
+      - -1.0
+      - 0.46
+      axis: z
+      tags:
+        kind: axlebox
+        corner: 2R
+    axlebox_2R_y:
+      body: ws2
+      point_m:
+      - 0.0
+      - -1.0
+      - 0.46
+      axis: 'y'
+      tags:
+        kind: axlebox
+        corner: 2R
+    axlebox_3L_z:
+      body: ws3
+      point_m:
+      - 0.0
+      - 1.0
+      - 0.46
+      axis: z
+      tags:
+        kind: axlebox
+        corner: 3L
+    axlebox_3L_y:
+      body: ws3
+      point_m:
+      - 0.0
+      - 1.0
+      - 0.46
+      axis: 'y'
+      tags:
+        kind: axlebox
+        corner: 3L
+    axlebox_3R_z:
+      body: ws3
+      point_m:
+      - 0.0
+      - -1.0
+      - 0.46
+      axis: z
+      tags:
+        kind: axlebox
+        corner: 3R
+    axlebox_3R_y:
+      body: ws3
+      point_m:
+      - 0.0
+      - -1.0
+      - 0.46
+      axis: 'y'
+      tags:
+        kind: axlebox
+        corner: 3R
+    axlebox_4L_z:
+      body: ws4
+      point_m:
+      - 0.0
+      - 1.0
+      - 0.46
+      axis: z
+      tags:
+        kind: axlebox
+        corner: 4L
+    axlebox_4L_y:
+      body: ws4
+      point_m:
+      - 0.0
+      - 1.0
+      - 0.46
+      axis: 'y'
+      tags:
+        kind: axlebox
+        corner: 4L
+    axlebox_4R_z:
+      body: ws4
+      point_m:
+      - 0.0
+      - -1.0
+      - 0.46
+      axis: z
+      tags:
+        kind: axlebox
+        corner: 4R
+    axlebox_4R_y:
+      body: ws4
+      point_m:
+      - 0.0
+      - -1.0
+      - 0.46
+      axis: 'y'
+      tags:
+        kind: axlebox
+        corner: 4R
+    frame_1L_z:
+      body: bogie1
+      x_from: ws1
+      point_m:
+      - 0.0
+      - 0.75
+      - 0.6
+      axis: z
+      tags:
+        kind: frame
+        corner: 1L
+    frame_1L_y:
+      body: bogie1
+      x_from: ws1
+      point_m:
+      - 0.0
+      - 0.75
+      - 0.6
+      axis: 'y'
+      tags:
+        kind: frame
+        corner: 1L
+    frame_1R_z:
+      body: bogie1
+      x_from: ws1
+      point_m:
+      - 0.0
+      - -0.75
+      - 0.6
+      axis: z
+      tags:
+        kind: frame
+        corner: 1R
+    frame_1R_y:
+      body: bogie1
+      x_from: ws1
+      point_m:
+      - 0.0
+      - -0.75
+      - 0.6
+      axis: 'y'
+      tags:
+        kind: frame
+        corner: 1R
+    frame_2L_z:
+      body: bogie1
+      x_from: ws2
+      point_m:
+      - 0.0
+      - 0.75
+      - 0.6
+      axis: z
+      tags:
+        kind: frame
+        corner: 2L
+    frame_2L_y:
+      body: bogie1
+      x_from: ws2
+      point_m:
+      - 0.0
+      - 0.75
+      - 0.6
+      axis: 'y'
+      tags:
+        kind: frame
+        corner: 2L
+    frame_2R_z:
+      body: bogie1
+      x_from: ws2
+      point_m:
+      - 0.0
+      - -0.75
+      - 0.6
+      axis: z
+      tags:
+        kind: frame
+        corner: 2R
+    frame_2R_y:
+      body: bogie1
+      x_from: ws2
+      point_m:
+      - 0.0
+      - -0.75
+      - 0.6
+      axis: 'y'
+      tags:
+        kind: frame
+        corner: 2R
+    frame_3L_z:
+      body: bogie2
+      x_from: ws3
+      point_m:
+      - 0.0
+      - 0.75
+      - 0.6
+      axis: z
+      tags:
+        kind: frame
+        corner: 3L
+    frame_3L_y:
+      body: bogie2
+      x_from: ws3
+      point_m:
+      - 0.0
+      - 0.75
+      - 0.6
+      axis: 'y'
+      tags:
+        kind: frame
+        corner: 3L
+    frame_3R_z:
+      body: bogie2
+      x_from: ws3
+      point_m:
+      - 0.0
+      - -0.75
+      - 0.6
+      axis: z
+      tags:
+        kind: frame
+        corner: 3R
+    frame_3R_y:
+      body: bogie2
+      x_from: ws3
+      point_m:
+      - 0.0
+      - -0.75
+      - 0.6
+      axis: 'y'
+      tags:
+        kind: frame
+        corner: 3R
+    frame_4L_z:
+      body: bogie2
+      x_from: ws4
+      point_m:
+      - 0.0
+      - 0.75
+      - 0.6
+      axis: z
+      tags:
+        kind: frame
+        corner: 4L
+    frame_4L_y:
+      body: bogie2
+      x_from: ws4
+      point_m:
+      - 0.0
+      - 0.75
+      - 0.6
+      axis: 'y'
+      tags:
+        kind: frame
+        corner: 4L
+    frame_4R_z:
+      body: bogie2
+      x_from: ws4
+      point_m:
+      - 0.0
+      - -0.75
+      - 0.6
+      axis: z
+      tags:
+        kind: frame
+        corner: 4R
+    frame_4R_y:
+      body: bogie2
+      x_from: ws4
+      point_m:
+      - 0.0
+      - -0.75
+      - 0.6
+      axis: 'y'
+      tags:
+        kind: frame
+        corner: 4R
+    carbody_1_z:
+      body: carbody
+      x_from: bogie1
+      point_m:
+      - 0.0
+      - 0.0
+      - 1.2
+      axis: z
+      tags:
+        kind: carbody
+        bogie: '1'
+    carbody_1_y:
+      body: carbody
+      x_from: bogie1
+      point_m:
+      - 0.0
+      - 0.0
+      - 1.2
+      axis: 'y'
+      tags:
+        kind: carbody
+        bogie: '1'
+    carbody_2_z:
+      body: carbody
+      x_from: bogie2
+      point_m:
+      - 0.0
+      - 0.0
+      - 1.2
+      axis: z
+      tags:
+        kind: carbody
+        bogie: '2'
+    carbody_2_y:
+      body: carbody
+      x_from: bogie2
+      point_m:
+      - 0.0
+      - 0.0
+      - 1.2
+      axis: 'y'
+      tags:
+        kind: carbody
+        bogie: '2'
 scenarios:
   Sc1:
     category: 0
