@@ -278,5 +278,12 @@ def test_study_settings_name_a_missing_group_and_bad_keys():
     plain = to_plain(compose_config("+analysis=study"))
     assert an.study_settings(plain)["fault"] == an.PAPER_FAULT  # conf holds the paper's fault
     plain["analysis"]["psd"]["speed"] = plain["analysis"]["psd"].pop("speeds_kmh")
-    with pytest.raises(ValueError, match=r"missing keys \['psd.speeds_kmh'\], unknown keys \['psd.speed'\]"):
+    with pytest.raises(ValueError, match=r"analysis\.psd: unknown key\(s\) \['speed'\]; known: "):
+        an.study_settings(plain)
+    del plain["analysis"]["psd"]["speed"]
+    with pytest.raises(ValueError, match=r"analysis\.psd: missing key\(s\) \['speeds_kmh'\]"):
+        an.study_settings(plain)
+    plain["analysis"]["psd"]["speeds_kmh"] = [100.0, -160.0]
+    with pytest.raises(ValueError, match=r"analysis\.psd\.speeds_kmh = \[100\.0, -160\.0\]: must "
+                                         r"be a list of one or more values each > 0 \[km/h\]"):
         an.study_settings(plain)

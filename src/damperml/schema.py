@@ -117,7 +117,7 @@ class Interval:
         lo_in = self.closed in ("left", "both")
         hi_in = self.closed in ("right", "both")
         if self.left is None and self.right is None:
-            return f"{what or 'a '}finite number".replace("an integer finite number", "an integer")
+            return "an integer" if self.type is Integral else "a finite number"
         if self.right is None:
             return f"{what}{'>=' if lo_in else '>'} {self.left:g}"
         if self.left is None:
@@ -143,7 +143,7 @@ class Options:
     def __init__(self, type: type, options: Collection | None = None, *,  # noqa: A002
                  ref: str | None = None) -> None:
         if (options is None) == (ref is None):
-            raise ValueError("give options or ref, not both")
+            raise ValueError("give either options or ref")
         self.type, self._options, self.ref = type, options, ref
 
     @property
@@ -186,7 +186,7 @@ class Array:
     def __str__(self) -> str:
         n = f"{self.length} values" if self.length is not None else (
             "values" if self.min_length <= 0 else "one or more values")
-        return f"a list of {n} each {self.item}".replace("each a list", "each a list")
+        return f"a list of {n} each {self.item}"
 
 
 class _InstanceOf:
