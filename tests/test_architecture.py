@@ -15,8 +15,9 @@ import damperml
 
 PKG_DIR = Path(damperml.__file__).resolve().parent
 
-VOCABULARY = {"damperml", "damperml.channels", "damperml.scenarios"}
-"""The shared vocabulary every layer may use."""
+VOCABULARY = {"damperml", "damperml.channels", "damperml.scenarios", "damperml.schema"}
+"""The shared vocabulary every layer may use (``damperml.schema``: the config schemas, which
+import nothing of the package)."""
 
 SIM_MAY_IMPORT = VOCABULARY | {"damperml.io", "damperml.runs", "damperml.lti"}
 """What ``damperml.sim`` may import besides itself (issue 11, section 1)."""

@@ -284,3 +284,16 @@ def test_the_old_names_derive_from_the_schemas():
     assert analysis.STUDY_SETTINGS["modes"] == {"speed_kmh"}
     # Options naming what the code implements are the implementing module's constant
     assert schema.CONTACT["model"].constraints[0].options == contact.CONTACT_MODELS
+
+
+def test_the_schema_module_imports_nothing_of_the_package():
+    """Every layer reads its schemas from it (tests/test_architecture.py: VOCABULARY), so it
+    must not import them back; Options(ref=...) names a constant without importing it."""
+    import ast
+
+    from damperml import schema
+
+    tree = ast.parse(Path(schema.__file__).read_text())
+    imported = [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+    imported += [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+    assert not [m for m in imported if m and m.split(".")[0] == "damperml"], imported
