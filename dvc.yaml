@@ -88,7 +88,7 @@ stages:
       deps:
         - src/damperml/ml/models.py
         - src/damperml/scoring.py
-        - src/damperml/tracking.py
+        - src/damperml/tracking
         - src/damperml/ml/datasets.py
         - src/damperml/scenarios.py
         - src/damperml/apps/train.py
@@ -118,7 +118,7 @@ stages:
       deps:
         - src/damperml/ml/models.py
         - src/damperml/scoring.py
-        - src/damperml/tracking.py
+        - src/damperml/tracking
         - src/damperml/ml/datasets.py
         - src/damperml/apps/evaluate.py
         - reports/train/${item}/test_metrics.json
