@@ -1,6 +1,6 @@
-"""``python -m damperml.tracking``: the model-registry command line (:func:`damperml.tracking.main`)."""
+"""``python -m damperml.tracking``: the model-registry command line (:mod:`damperml.tracking.cli`)."""
 
-from damperml.tracking import main
+from damperml.tracking.cli import main
 
 __all__ = ["main"]
 

@@ -17,12 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from damperml.io import PROJECT_ROOT
 
-__all__ = [
-    "MAX_PARAM_LENGTH",
-    "flatten_config",
-    "git_commit",
-    "resolved_yaml",
-]
+__all__ = ["MAX_PARAM_LENGTH", "flatten_config", "git_commit", "resolved_yaml"]
 
 log = logging.getLogger(__name__)
 
