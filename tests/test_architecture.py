@@ -135,3 +135,18 @@ def test_public_module_declares_all_and_every_listed_name_exists(module):
     missing = [n for n in mod.__all__ if not hasattr(mod, n)]
     assert not missing, f"{module}.__all__ lists undefined names {missing}"
     assert len(set(mod.__all__)) == len(mod.__all__), f"{module}.__all__ repeats a name"
+
+
+MAX_MODULE_LINES = 1000
+"""Issue 20, item 4 ("one concept per module"): a module that outgrows this is split."""
+
+
+def test_tracking_is_a_package_whose_modules_stay_short():
+    pkg = PKG_DIR / "tracking"
+    assert (pkg / "__init__.py").is_file(), "damperml.tracking is not a package"
+    assert not (PKG_DIR / "tracking.py").exists(), "tracking.py shadows the package"
+    lengths = {p.relative_to(PKG_DIR).as_posix(): len(p.read_text().splitlines())
+               for p in sorted(pkg.rglob("*.py"))}
+    assert len(lengths) > 1, "damperml.tracking holds no module besides __init__.py"
+    long = {name: n for name, n in lengths.items() if n >= MAX_MODULE_LINES}
+    assert not long, f"modules of damperml.tracking over {MAX_MODULE_LINES - 1} lines: {long}"
