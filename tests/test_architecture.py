@@ -15,7 +15,7 @@ import damperml
 
 PKG_DIR = Path(damperml.__file__).resolve().parent
 
-VOCABULARY = {"damperml", "damperml.channels", "damperml.scenarios"}
+VOCABULARY = {"damperml", "damperml.channels", "damperml.components", "damperml.scenarios"}
 """The shared vocabulary every layer may use."""
 
 SIM_MAY_IMPORT = VOCABULARY | {"damperml.io", "damperml.runs", "damperml.lti"}
