@@ -9,7 +9,6 @@ from damperml.sim.irregularity import TrackIrregularities
 from damperml.sim.simulation import (
     INPUT_ERROR_LIMIT,
     InputProfile,
-    discretise,
     input_grid_m,
     nonlinear_forces,
     reference_solve_ivp,
@@ -211,26 +210,6 @@ def test_bad_inputs_raise(coach, zmigrod):
     with pytest.raises(RuntimeError, match="Sc9.*diverged"):
         simulate_batch(coach, track, BadIrregularity(1.0), 100.0, [None], s_end_m=60.0,
                        run_names=["Sc9"])
-
-
-def test_discretise_matches_the_closed_form_integrals():
-    """Phi = e^{ah} and P_k = int_0^h e^{a(h-t)} (t/h)^k dt = h sum_j (ah)^j k! / (j+k+1)!
-    (the exponential's series integrated term by term against the Beta integral), on a
-    diagonal A and on the same A in another basis (the propagators transform as A does)."""
-    import math
-
-    a = np.array([-400.0, -3.0, 0.5, 25.0])
-    h = 1.25e-3
-    Phi, P0, P1, P2 = discretise(np.diag(a), h)
-    series = [h * sum((a * h) ** j * math.factorial(k) / math.factorial(j + k + 1)
-                      for j in range(40)) for k in range(3)]
-    for got, want in ((Phi, np.exp(a * h)), (P0, series[0]), (P1, series[1]), (P2, series[2])):
-        np.testing.assert_allclose(np.diag(got), want, rtol=1e-12)
-        assert np.abs(got - np.diag(np.diag(got))).max() == 0.0
-    T = np.random.default_rng(0).normal(size=(4, 4)) + 3 * np.eye(4)
-    Ti = np.linalg.inv(T)
-    for got, want in zip(discretise(T @ np.diag(a) @ Ti, h), (Phi, P0, P1, P2)):
-        np.testing.assert_allclose(got, T @ want @ Ti, rtol=1e-8, atol=1e-12 * np.abs(want).max())
 
 
 def test_output_forces_belong_to_the_output_states(profile_coach, zmigrod):

@@ -4,6 +4,12 @@
 linear model in damperml (the observer study's rail, the coach filter models); analyses are
 functions of it: :func:`poles`, :func:`observability_matrix`, :func:`is_observable`,
 :func:`frequency_response`. Modelled on python-control and ``scipy.signal``.
+
+The exact discretisations of ``x' = A x + ...`` over a step are here too, each one block
+matrix exponential (Van Loan 1978): :func:`zoh` (inputs held over the step: the observer
+study), :func:`van_loan` (white process noise: the Kalman-filter bank's ``Qd``) and
+:func:`hold_integrals` (inputs polynomial over the step: the coach simulator's first-order
+hold and its exponential time-differencing schemes).
 """
 
 from __future__ import annotations
@@ -11,7 +17,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
+import scipy.linalg
 
 __all__ = [
     "StateSpace",
@@ -19,6 +28,9 @@ __all__ = [
     "observability_matrix",
     "is_observable",
     "frequency_response",
+    "hold_integrals",
+    "van_loan",
+    "zoh",
 ]
 
 
@@ -156,3 +168,141 @@ def frequency_response(sys: StateSpace, s: complex | Sequence[complex]) -> np.nd
     s = np.atleast_1d(np.asarray(s, dtype=complex))
     eye = np.eye(sys.n_states)
     return np.stack([sys.C @ np.linalg.solve(si * eye - sys.A, sys.B) + sys.D for si in s])
+
+
+# -- discretisation ------------------------------------------------------------------------
+#
+# Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC 23 (1978): the
+# integrals of e^{A t} against polynomials or against e^{A' t} are blocks of the exponential of
+# one block-triangular matrix, so each discretisation below is a single scipy.linalg.expm.
+
+
+def _step(dt: float) -> float:
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt_s = {dt!r} must be a finite step > 0 [s]")
+    return dt
+
+
+def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation of ``x' = A x + B u`` (u constant over the step).
+
+    ``x(t + dt) = Phi x(t) + Gamma u(t)`` with ``Phi = e^{A dt}`` and
+    ``Gamma = int_0^dt e^{A s} ds B``, the blocks of
+    ``expm([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]]``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        State matrix [1/s].
+    B : ndarray, shape (n, m)
+        Input matrix.
+    dt : float
+        Step [s], > 0.
+
+    Returns
+    -------
+    Phi : ndarray, shape (n, n)
+    Gamma : ndarray, shape (n, m)
+
+    Examples
+    --------
+    >>> phi, gamma = zoh([[-2.0]], [[1.0]], 0.5)       # e^{-1}, (1 - e^{-1}) / 2
+    >>> round(float(phi[0, 0]), 6), round(float(gamma[0, 0]), 6)
+    (0.367879, 0.31606)
+    """
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    e = scipy.linalg.expm(block * _step(dt))
+    return e[:n, :n], e[:n, n:]
+
+
+def van_loan(A: np.ndarray, BQB: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation of ``x' = A x + w`` with white noise ``E[w(t) w(s)'] = BQB delta(t - s)``.
+
+    ``x_{k+1} = Phi x_k + w_k`` with ``Phi = e^{A dt}`` and ``E[w_k w_k'] = Qd =
+    int_0^dt e^{A s} BQB e^{A' s} ds``. Van Loan (1978): ``expm([[-A, BQB], [0, A']] dt) =
+    [[F11, F12], [0, F22]]`` has ``F22 = Phi'`` and ``F12 = Phi^-1 Qd``, so ``Qd = F22' F12``
+    (symmetrised against rounding). ``Qd`` is linear in ``BQB``: noise sources may be
+    discretised one by one and scaled afterwards.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        State matrix [1/s].
+    BQB : ndarray, shape (n, n)
+        Noise intensity in state coordinates ``B Q B'`` [state^2 / s].
+    dt : float
+        Sampling interval [s], > 0.
+
+    Returns
+    -------
+    Phi : ndarray, shape (n, n)
+    Qd : ndarray, shape (n, n)
+        Symmetric [state^2].
+
+    Examples
+    --------
+    >>> phi, qd = van_loan([[-1.0]], [[2.0]], 0.5)      # Qd = 1 - e^{-1}
+    >>> round(float(phi[0, 0]), 6), round(float(qd[0, 0]), 6)
+    (0.606531, 0.632121)
+    """
+    A, BQB = np.asarray(A, dtype=float), np.asarray(BQB, dtype=float)
+    dt = _step(dt)
+    n = A.shape[0]
+    blk = np.zeros((2 * n, 2 * n))
+    blk[:n, :n] = -A * dt
+    blk[:n, n:] = BQB * dt
+    blk[n:, n:] = A.T * dt
+    E = scipy.linalg.expm(blk)
+    phi = E[n:, n:].T
+    qd = phi @ E[:n, n:]
+    return phi, 0.5 * (qd + qd.T)
+
+
+def hold_integrals(A: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                     np.ndarray]:
+    """Exact step of ``x' = A x + w(t)`` for a forcing ``w`` polynomial of degree <= 2 over it.
+
+    For ``w(t) = w0 + w1 t / h + w2 (t / h)^2`` on ``0 <= t <= h``::
+
+        x(h) = Phi x(0) + P0 w0 + P1 w1 + P2 w2,   Phi = e^{A h},
+        Pk = int_0^h e^{A (h - t)} (t / h)^k dt    (k = 0, 1, 2).
+
+    ``P0`` is the zero-order hold, ``P0 - P1`` and ``P1`` the first-order hold's weights of
+    the step's two end values, and ``P0``, ``P1``, ``P2`` the coefficients of exponential
+    time differencing (Cox & Matthews 2002) of any order up to 3. Van Loan (1978): the
+    exponential of the block matrix ``E`` with ``A h`` in block (0, 0), ``I h`` in (0, 1) and
+    ``I`` in (1, 2) and (2, 3) has in block (0, j), j >= 1,
+    ``int_0^1 e^{A h (1 - s)} h s^(j-1) / (j-1)! ds``: ``P0``, ``P1`` and ``P2 / 2``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        State matrix [1/s].
+    h : float
+        Step [s], > 0.
+
+    Returns
+    -------
+    Phi, P0, P1, P2 : ndarray, shape (n, n)
+        ``Phi`` [-], ``Pk`` [s].
+
+    Examples
+    --------
+    >>> phi, p0, p1, p2 = hold_integrals(np.zeros((1, 1)), 2.0)  # A = 0: h, h / 2, h / 3
+    >>> [round(float(p[0, 0]), 12) for p in (phi, p0, p1, p2)]
+    [1.0, 2.0, 1.0, 0.666666666667]
+    """
+    A = np.asarray(A, dtype=float)
+    h = _step(h)
+    n = A.shape[0]
+    E = np.zeros((4 * n, 4 * n))
+    E[:n, :n] = A * h
+    E[:n, n:2 * n] = np.eye(n) * h
+    E[n:2 * n, 2 * n:3 * n] = np.eye(n)
+    E[2 * n:3 * n, 3 * n:] = np.eye(n)
+    F = scipy.linalg.expm(E)
+    return F[:n, :n], F[:n, n:2 * n], F[:n, 2 * n:3 * n], 2.0 * F[:n, 3 * n:]

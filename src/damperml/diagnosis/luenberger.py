@@ -16,10 +16,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 import scipy.signal
 
-from damperml.lti import StateSpace, frequency_response, is_observable
+from damperml.lti import StateSpace, frequency_response, is_observable, zoh
 
 
 @dataclass(frozen=True, eq=False)
@@ -317,14 +316,6 @@ def _uniform_step(t: np.ndarray) -> float:
     return float(dt.mean())
 
 
-def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = a, b
-    e = scipy.linalg.expm(block * dt)
-    return e[:n, :n], e[:n, n:]
-
-
 def _inputs(value: np.ndarray | None, t: np.ndarray, width: int, name: str) -> np.ndarray:
     if value is None:
         return np.zeros((t.size, width))
@@ -394,7 +385,7 @@ def simulate_observer(observer: LuenbergerObserver, t: np.ndarray,
     a, b, c, gain = plant.A, plant.B, plant.C, observer.gain
     a_joint = np.block([[a, np.zeros((n, n))], [gain @ c, a - gain @ c]])
     b_joint = np.block([[b, np.zeros((n, p))], [b, gain]])
-    phi, gam = _zoh(a_joint, b_joint, dt)
+    phi, gam = zoh(a_joint, b_joint, dt)
     z = np.zeros((t.size, 2 * n))
     z[0, :n] = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
     z[0, n:] = np.zeros(n) if x_hat0 is None else np.asarray(x_hat0, dtype=float)
@@ -434,7 +425,7 @@ def simulate_residual(observer: LuenbergerObserver, t: np.ndarray, fault: np.nda
     dt = _uniform_step(t)
     fy = np.eye(plant.n_outputs) if fault_matrix is None else np.asarray(fault_matrix, float)
     f = _inputs(fault, np.asarray(t), fy.shape[1], "fault")
-    phi, gam = _zoh(observer.error_matrix, -observer.gain @ fy, dt)
+    phi, gam = zoh(observer.error_matrix, -observer.gain @ fy, dt)
     e = np.zeros((f.shape[0], plant.n_states))
     if e0 is not None:
         e[0] = np.asarray(e0, dtype=float)
@@ -474,7 +465,7 @@ def estimate(observer: LuenbergerObserver, t: np.ndarray, y: np.ndarray,
     t = np.asarray(t, dtype=float)
     y = _inputs(y, t, plant.n_outputs, "y")
     u = _inputs(u, t, plant.n_inputs, "u")
-    phi, gam = _zoh(observer.error_matrix,
+    phi, gam = zoh(observer.error_matrix,
                     np.hstack([plant.B - observer.gain @ plant.D, observer.gain]), dt)
     x_hat = np.zeros((t.size, plant.n_states))
     if x_hat0 is not None:

@@ -37,11 +37,11 @@ import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
-from scipy.linalg import expm
 from scipy.optimize import fsolve
 from threadpoolctl import threadpool_limits
 
 from damperml.channels import CHANNELS, WHEELS
+from damperml.lti import hold_integrals
 from damperml.scenarios import DamperFractions
 from damperml.sim import contact
 from damperml.sim.contact import profile_params, profile_wheelset_contact, wheelset_contact
@@ -68,7 +68,6 @@ __all__ = [
     "InputProfile",
     "RunResult",
     "critical_speed_kmh",
-    "discretise",
     "input_grid_m",
     "max_real_part",
     "nonlinear_forces",
@@ -373,28 +372,6 @@ def _irregularity_splines(irr: Any, lo: float, hi: float, ds: float) -> dict:
 # -- discretisation ------------------------------------------------------------------------
 
 
-def discretise(A: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Exact discretisation of ``x' = A x + w(t)`` with w a polynomial of degree <= 2 over the
-    step.
-
-    Returns
-    -------
-    Phi, P0, P1, P2 : ndarray (n, n)
-        ``x(h) = Phi x0 + P0 w0 + P1 w1' + P2 w2''`` for ``w(t) = w0 + w1' t / h
-        + w2'' (t / h)^2``: ``P0 = int_0^h e^{A s} ds``, ``P1 = int_0^h e^{A (h - t)} t / h dt``,
-        ``P2 = int_0^h e^{A (h - t)} (t / h)^2 dt`` (Van Loan block exponential: block (0, j) of
-        ``expm`` is ``int_0^1 e^{A h (1 - s)} h s^(j-1) / (j-1)! ds``).
-    """
-    n = A.shape[0]
-    E = np.zeros((4 * n, 4 * n))
-    E[:n, :n] = A * h
-    E[:n, n:2 * n] = np.eye(n) * h
-    E[n:2 * n, 2 * n:3 * n] = np.eye(n)
-    E[2 * n:3 * n, 3 * n:] = np.eye(n)
-    F = expm(E)
-    return F[:n, :n], F[:n, n:2 * n], F[:n, 2 * n:3 * n], 2.0 * F[:n, 3 * n:]
-
-
 INTEGRATORS = ("etd2", "etd3", "etd3_pec")
 """Schemes for the nonlinear forces (docs/vehicle.md, "Integrator"): ``etd2`` exponential
 Euler predictor and trapezoidal corrector (second order); ``etd3`` exponential Adams-Bashforth
@@ -417,7 +394,7 @@ class _Discrete:
 
 
 def _discrete_system(lin: LinearSystem, h: float) -> _Discrete:
-    Phi, P0, P1, P2 = discretise(lin.A, h)
+    Phi, P0, P1, P2 = hold_integrals(lin.A, h)
     return _Discrete(lin, Phi, (P0 - P1) @ lin.B, P1 @ lin.B, P0 @ lin.G, P1 @ lin.G,
                      0.5 * (P1 + P2) @ lin.G)
 
