@@ -14,7 +14,7 @@ from damperml.ml.transmissibility import (
     TRANSMISSIBILITY_FLOOR,
     band_edges_hz,
     band_means,
-    frequency_response,
+    h1_estimate,
     log10_psd,
     transmissibility_columns,
     transmissibility_features,
@@ -92,7 +92,7 @@ def test_cross_spectra_equal_scipy_csd_and_welch(detrend, window, nfft, overlap,
     rng = np.random.default_rng(3)
     x = rng.standard_normal((3000, 3)).cumsum(axis=0)  # drifting: the detrend matters
     y = signal.lfilter([0.3, 0.4, 0.2], [1.0, -0.5], x, axis=0) + rng.standard_normal(x.shape)
-    r = frequency_response(x, y, FS, segment_s=2.0, overlap=overlap, detrend=detrend,
+    r = h1_estimate(x, y, FS, segment_s=2.0, overlap=overlap, detrend=detrend,
                            window=window, nfft=nfft)
     noverlap = int(overlap * 400)
     kw = {"fs": FS, "window": window, "nperseg": 400, "noverlap": noverlap, "nfft": nfft,
@@ -104,7 +104,7 @@ def test_cross_spectra_equal_scipy_csd_and_welch(detrend, window, nfft, overlap,
     np.testing.assert_allclose(r.h1, pxy / pxx, rtol=1e-10, atol=0)
     np.testing.assert_allclose(r.coherence, np.abs(pxy) ** 2 / (pxx * pyy), rtol=1e-10)
     assert (r.nperseg, r.noverlap, r.nfft, r.n_segments) == (400, noverlap, nfft, segments)
-    cut = frequency_response(x, y, FS, segment_s=2.0, overlap=overlap, detrend=detrend,
+    cut = h1_estimate(x, y, FS, segment_s=2.0, overlap=overlap, detrend=detrend,
                              window=window, nfft=nfft, max_freq_hz=20.0)
     keep = f < 20.0
     np.testing.assert_allclose(cut.h1, (pxy / pxx)[keep], rtol=1e-10, atol=0)
@@ -120,7 +120,7 @@ def test_h1_recovers_second_order_transmissibility_within_1_percent():
     y = signal.lfilter(b, a, x)
     # 8 s segments: the resolution bias at the resonance, ~(1.5 fs / nperseg / (2 zeta f))^2
     # / 3 (Bendat & Piersol), is 0.2 % (3.6 % with 2 s segments)
-    r = frequency_response(x, y, FS, segment_s=8.0, nfft=1600, max_freq_hz=20.0)
+    r = h1_estimate(x, y, FS, segment_s=8.0, nfft=1600, max_freq_hz=20.0)
     _, h_true = signal.freqz(b, a, worN=r.freqs_hz, fs=FS)
     edges = band_edges_hz(1.0, 19, start_hz=1.0)
     estimate = band_means(r.freqs_hz, np.abs(r.h1[:, 0]), edges)
@@ -140,7 +140,7 @@ def test_default_features_recover_fir_response_within_1_percent_on_every_corner(
 
 def test_coherence_is_one_for_noise_free_linear_systems():
     x = np.random.default_rng(1).standard_normal((40_000, 2))
-    gain = frequency_response(x, x * [-2.5, 0.1], FS)
+    gain = h1_estimate(x, x * [-2.5, 0.1], FS)
     np.testing.assert_allclose(gain.coherence, 1.0, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.abs(gain.h1[:, 0]), 2.5, rtol=1e-12)
     np.testing.assert_allclose(np.abs(gain.h1[:, 1]), 0.1, rtol=1e-12)
@@ -310,13 +310,13 @@ def test_non_finite_sample_is_reported_with_its_channel():
         transmissibility_features(acc, FS)
 
 
-def test_frequency_response_rejects_mismatched_pairs_and_short_fft():
+def test_h1_estimate_rejects_mismatched_pairs_and_short_fft():
     x = np.zeros((1000, 3))
     with pytest.raises(ValueError, match=r"inputs has shape \(1000, 3\) and outputs "
                                          r"\(1000, 2\)"):
-        frequency_response(x, np.zeros((1000, 2)), FS)
+        h1_estimate(x, np.zeros((1000, 2)), FS)
     with pytest.raises(ValueError, match=r"nfft = 100; expected >= the segment length 400"):
-        frequency_response(x, x, FS, nfft=100)
+        h1_estimate(x, x, FS, nfft=100)
 
 
 def test_band_edges_reject_bad_width_and_count():

@@ -63,11 +63,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import fft as sp_fft
 from scipy import signal
 
 from damperml.channels import CHANNELS
 from damperml.ml.datasets import FeatureDataset, check_version_name, save_dataset
+from damperml.ml.spectral import welch_spectra
 from damperml.ml.transmissibility import (
     LOG10_REFERENCES,
     band_edges_hz,
@@ -568,9 +568,9 @@ def welch_psd(
     """One-sided Welch PSD of each column of ``acc`` on the bin-aligned grid of :func:`psd_nfft`.
 
     Equal (to rounding) to ``scipy.signal.welch(acc, fs, window, nperseg, noverlap, nfft,
-    detrend, scaling="density", axis=0)``, computed for all channels at once with a strided
-    segment view and a closed-form linear detrend (scipy's per-call overhead and its
-    least-squares detrend made it ~10x slower here).
+    detrend, scaling="density", axis=0)`` (:func:`damperml.ml.spectral.welch_spectra`, all
+    channels at once: scipy's per-call overhead and its least-squares detrend made it ~10x
+    slower here), with the segments of :func:`segment_length`.
 
     Parameters
     ----------
@@ -597,40 +597,12 @@ def welch_psd(
     """
     x = np.asarray(acc, dtype=np.float64)
     x = x[:, None] if x.ndim == 1 else x
-    n = x.shape[0]
-    nperseg, noverlap = segment_length(n, fs_hz, welch)
-    nfft = psd_nfft(fs_hz, nperseg, bin_width_hz)
-    step = nperseg - noverlap
-    n_segments = 1 + (n - nperseg) // step
-    w = signal.get_window(welch.window, nperseg)
-    t = np.arange(nperseg) - (nperseg - 1) / 2.0
-    n_full = nfft // 2 + 1
-    n_freq = n_full
-    if max_freq_hz is not None:
-        n_freq = min(n_full, math.ceil(max_freq_hz * nfft / fs_hz - 1e-9))
-    psd = np.zeros((x.shape[1], n_freq))
-    # all segments of all channels as one strided view (n_segments, n_channels, nperseg);
-    # small chunks of segments keep the complex spectra (~4 MB) in cache: 3x faster than
-    # one big transform
-    segs = np.lib.stride_tricks.sliding_window_view(x, nperseg, axis=0)[::step][:n_segments]
-    chunk = max(1, (4 << 20) // (16 * n_full * x.shape[1]))
-    for c0 in range(0, n_segments, chunk):
-        y = segs[c0:c0 + chunk]
-        if welch.detrend != "none":
-            y = y - y.mean(axis=-1, keepdims=True)
-            if welch.detrend == "linear":  # least-squares line: slope = <y, t> / <t, t>
-                y = y - (y @ t / (t @ t))[..., None] * t
-        spec = sp_fft.rfft(y * w, n=nfft, axis=-1)[..., :n_freq]
-        psd += (spec.real**2 + spec.imag**2).sum(axis=0)
-    # one-sided density as scipy.signal.welch(scaling="density", average="mean")
-    psd *= 1.0 / (n_segments * fs_hz * np.sum(w * w))
-    # one-sided: double all but DC and (for even nfft) Nyquist
-    psd[:, 1 : min(n_freq, n_full - 1 if nfft % 2 == 0 else n_full)] *= 2.0
-    freqs = np.arange(n_freq) * (fs_hz / nfft)
-    psd = psd.T
-    info = {"nperseg": nperseg, "noverlap": noverlap, "nfft": nfft,
-            "n_segments": n_segments, "resolution_hz": fs_hz / nperseg}
-    return freqs, psd, info
+    nperseg, noverlap = segment_length(x.shape[0], fs_hz, welch)
+    s = welch_spectra(x, fs_hz, nperseg, noverlap, psd_nfft(fs_hz, nperseg, bin_width_hz),
+                      window=welch.window, detrend=welch.detrend, max_freq_hz=max_freq_hz)
+    info = {"nperseg": nperseg, "noverlap": noverlap, "nfft": s.nfft,
+            "n_segments": s.n_segments, "resolution_hz": fs_hz / nperseg}
+    return s.freqs_hz, s.pxx, info
 
 
 def _bin_index(freqs: np.ndarray, bin_width_hz: float, n_bins: int) -> np.ndarray:

@@ -23,7 +23,8 @@ the level of the excitation (which varies with track quality, speed and payload)
 
 Numerical choices (see the functions for details):
 
-* **Welch cross-spectra** as ``scipy.signal.csd`` / ``scipy.signal.welch``: Hann window,
+* **Welch cross-spectra** as ``scipy.signal.csd`` / ``scipy.signal.welch``
+  (:func:`damperml.ml.spectral.welch_spectra`, shared with the PSD features): Hann window,
   segments of ``segment_s`` (default 2 s: 0.5 Hz resolution, 5 averages on the shortest
   study section, 2 at 160 km/h, to 123 on section 5 at 100 km/h; measured to work well
   with 1 Hz bands), 50 % overlap, linear detrend per
@@ -71,10 +72,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import fft as sp_fft
 from scipy import signal
 
 from damperml.channels import CHANNELS, DIRECTIONS, WHEELS
+from damperml.ml.spectral import DETRENDS, welch_spectra
 
 __all__ = [
     "DEFAULT_BAND_EDGES_HZ",
@@ -82,10 +83,10 @@ __all__ = [
     "DETRENDS",
     "LOG10_REFERENCES",
     "TRANSMISSIBILITY_FLOOR",
-    "FrequencyResponse",
+    "H1Estimate",
     "band_edges_hz",
     "band_means",
-    "frequency_response",
+    "h1_estimate",
     "log10_psd",
     "transmissibility_columns",
     "transmissibility_features",
@@ -96,9 +97,6 @@ DEFAULT_BAND_EDGES_HZ: tuple[float, ...] = tuple(float(i) for i in range(21))
 
 DEFAULT_SEGMENT_S: float = 2.0
 """Default Welch segment length [s] (0.5 Hz resolution)."""
-
-DETRENDS: tuple[str, ...] = ("linear", "constant", "none")
-"""Per-segment detrending, as ``features.WelchSettings.detrend``."""
 
 TRANSMISSIBILITY_FLOOR: float = 1e-6
 """|H| below this (-120 dB, far below any measurable transmission) counts as this in the
@@ -217,12 +215,12 @@ def band_means(freqs_hz: np.ndarray, values: np.ndarray,
 
 
 # --------------------------------------------------------------------------------------------
-# Frequency response
+# H1 estimate of the frequency response
 # --------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class FrequencyResponse:
+class H1Estimate:
     """H1 frequency-response estimates of ``k`` input/output pairs on a Welch grid.
 
     Attributes
@@ -246,21 +244,13 @@ class FrequencyResponse:
     n_segments: int
 
 
-def _linear_detrend(segments: np.ndarray) -> np.ndarray:
-    # closed-form least-squares line along the last axis (scipy's "linear" detrend solves a
-    # least-squares problem per segment and takes 3x the time of everything else here)
-    t = np.arange(segments.shape[-1]) - (segments.shape[-1] - 1) / 2.0
-    centred = segments - segments.mean(axis=-1, keepdims=True)
-    return centred - (centred @ t / (t @ t))[..., None] * t
-
-
 def _grid_nfft(fs_hz: float, nperseg: int, narrowest_band_hz: float) -> int:
     # smallest multiple of nperseg whose grid step is <= a quarter of the narrowest band
     factor = math.ceil(_MIN_POINTS_PER_BAND * fs_hz / (nperseg * narrowest_band_hz) - 1e-9)
     return nperseg * max(1, factor)
 
 
-def frequency_response(
+def h1_estimate(
     inputs: np.ndarray,
     outputs: np.ndarray,
     fs_hz: float,
@@ -271,11 +261,13 @@ def frequency_response(
     window: str = "hann",
     nfft: int | None = None,
     max_freq_hz: float | None = None,
-) -> FrequencyResponse:
+) -> H1Estimate:
     """H1 estimate and coherence from each input column to the matching output column.
 
-    Equal (to rounding) to ``scipy.signal.csd`` and ``scipy.signal.welch`` with the same
-    settings, computed for all pairs at once with one FFT per segment and signal.
+    The measured counterpart of :func:`damperml.lti.frequency_response` (a model's exact
+    transfer matrix). Equal (to rounding) to ``scipy.signal.csd`` and ``scipy.signal.welch``
+    with the same settings: the densities of :func:`damperml.ml.spectral.welch_spectra`, all
+    pairs at once with one FFT per segment and signal.
 
     Parameters
     ----------
@@ -299,7 +291,7 @@ def frequency_response(
 
     Returns
     -------
-    FrequencyResponse
+    H1Estimate
 
     Raises
     ------
@@ -310,7 +302,7 @@ def frequency_response(
     --------
     >>> rng = np.random.default_rng(0)
     >>> x = rng.standard_normal(20_000)
-    >>> r = frequency_response(x, 3.0 * x, 200.0)
+    >>> r = h1_estimate(x, 3.0 * x, 200.0)
     >>> bool(np.allclose(abs(r.h1), 3.0)), bool(np.allclose(r.coherence, 1.0))
     (True, True)
     """
@@ -327,42 +319,14 @@ def frequency_response(
     nfft = nperseg if nfft is None else int(nfft)
     if nfft < nperseg:
         raise ValueError(f"nfft = {nfft!r}; expected >= the segment length {nperseg}")
-    step = nperseg - noverlap
-    n_segments = 1 + (x.shape[0] - nperseg) // step
-    n_freq = nfft // 2 + 1
-    freqs = np.arange(n_freq) * (fs_hz / nfft)
-    if max_freq_hz is not None:
-        n_freq = int(np.count_nonzero(freqs < max_freq_hz))
-        freqs = freqs[:n_freq]
-    taper = signal.get_window(window, nperseg)
-
-    def segment_spectra(a: np.ndarray) -> np.ndarray:
-        # every segment of every column as one strided view (n_segments, k, nperseg),
-        # detrended, tapered and transformed once for both the auto- and cross-spectra
-        # (scipy's csd and welch transform each side twice)
-        segs = np.lib.stride_tricks.sliding_window_view(a, nperseg, axis=0)[::step][:n_segments]
-        if detrend == "linear":
-            segs = _linear_detrend(segs)
-        elif detrend == "constant":
-            segs = segs - segs.mean(axis=-1, keepdims=True)
-        return sp_fft.rfft(segs * taper, n=nfft, axis=-1)[..., :n_freq]
-
-    fx, fy = segment_spectra(x), segment_spectra(y)
-    # one-sided density with scipy's scaling (scaling="density", average="mean"): all but
-    # DC and, for even nfft, Nyquist doubled
-    scale = np.full(n_freq, 2.0 / (fs_hz * np.sum(taper * taper) * n_segments))
-    scale[0] /= 2.0
-    if nfft % 2 == 0 and n_freq == nfft // 2 + 1:
-        scale[-1] /= 2.0
-    pxy = (np.conj(fx) * fy).sum(axis=0) * scale  # (k, n_freq), as scipy.signal.csd(x, y)
-    pxx = (fx.real**2 + fx.imag**2).sum(axis=0) * scale
-    pyy = (fy.real**2 + fy.imag**2).sum(axis=0) * scale
-    h1 = np.divide(pxy, pxx, out=np.zeros_like(pxy), where=pxx > 0)
-    power = pxx * pyy
-    coh = np.divide(np.abs(pxy) ** 2, power, out=np.zeros_like(pxx), where=power > 0)
-    return FrequencyResponse(
-        freqs_hz=freqs, h1=h1.T, coherence=np.minimum(coh, 1.0).T, nperseg=nperseg,
-        noverlap=noverlap, nfft=nfft, n_segments=n_segments,
+    s = welch_spectra(x, fs_hz, nperseg, noverlap, nfft, y=y, window=window, detrend=detrend,
+                      max_freq_hz=max_freq_hz)
+    h1 = np.divide(s.pxy, s.pxx, out=np.zeros_like(s.pxy), where=s.pxx > 0)
+    power = s.pxx * s.pyy
+    coh = np.divide(np.abs(s.pxy) ** 2, power, out=np.zeros_like(s.pxx), where=power > 0)
+    return H1Estimate(
+        freqs_hz=s.freqs_hz, h1=h1, coherence=np.minimum(coh, 1.0), nperseg=nperseg,
+        noverlap=noverlap, nfft=nfft, n_segments=s.n_segments,
     )
 
 
@@ -520,11 +484,11 @@ def transmissibility_features(
         raise ValueError(f"acc holds {int((~np.isfinite(x)).sum())} NaN or inf samples "
                          f"(first at sample {row}, channel {CHANNELS[col]})")
     nperseg, _ = _segment(x.shape[0], fs_hz, segment_s, overlap)
-    response = frequency_response(
+    response = h1_estimate(
         x[:, _AXLEBOX_COLUMNS], x[:, _FRAME_COLUMNS], fs_hz, segment_s=segment_s,
         overlap=overlap, detrend=detrend, window=window,
         nfft=_grid_nfft(fs_hz, nperseg, float(np.min(np.diff(edges)))),
-        max_freq_hz=float(edges[-1]) * (1 + 1e-12),
+        max_freq_hz=float(edges[-1]),  # the grid point on the last edge is in no band
     )
     gain = band_means(response.freqs_hz, np.abs(response.h1), edges)  # (n_bands, 16)
     blocks = [gain]
