@@ -127,27 +127,30 @@ def _campaign(vehicle: str) -> dict:
 
 
 @njit(fastmath=True)
-def _contact_loop(mode, inp, cp, patches, rail_shift, creep, out):  # pragma: no cover
-    """The contact law alone, wheelset by wheelset over recorded inputs, compiled as the step
-    loop is (fastmath, the law inlined): ``inp`` (n, 4, 7) = y_r, vy_r, psi, dpsi, kappa, Q_L,
-    Q_R per wheelset; out (n, 4) receives a force so that nothing is optimised away."""
+def _linear_contact_loop(law, inp, out):  # pragma: no cover
+    """The linear contact law alone, wheelset by wheelset over recorded inputs, compiled as the
+    step loop is (fastmath): ``inp`` (n, 4, 7) = y_r, vy_r, psi, dpsi, kappa, Q_L, Q_R per
+    wheelset; out (n, 4) receives a force so that nothing is optimised away."""
+    for k in range(inp.shape[0]):
+        for i in range(4):
+            res = wheelset_contact(inp[k, i, 0], inp[k, i, 1], inp[k, i, 2], inp[k, i, 3],
+                                   inp[k, i, 4], inp[k, i, 5], inp[k, i, 6], law)
+            out[k, i] = res[5] + res[6] + res[9] + res[10]
+
+
+@njit(fastmath=True)
+def _profile_contact_loop(law, inp, out):  # pragma: no cover
+    """As :func:`_linear_contact_loop` for the real-profile contact (inlined, as in the step
+    loop)."""
     rows = np.zeros((2, 2, 12))
     normal = np.zeros((2, 4))
     det = np.zeros((4, 2, 8))
     for k in range(inp.shape[0]):
         for i in range(4):
-            if mode == 0:
-                res = wheelset_contact(inp[k, i, 0], inp[k, i, 1], inp[k, i, 2], inp[k, i, 3],
-                                       inp[k, i, 4], inp[k, i, 5], inp[k, i, 6], cp[0], cp[1],
-                                       cp[2], cp[3], cp[4], cp[5], cp[6], cp[7], cp[8], cp[9],
-                                       cp[10])
-                out[k, i] = res[5] + res[6] + res[9] + res[10]
-            else:
-                fy, _ = profile_wheelset_contact(inp[k, i, 0], inp[k, i, 1], inp[k, i, 2],
-                                                 inp[k, i, 3], inp[k, i, 4], inp[k, i, 5],
-                                                 inp[k, i, 6], cp, patches, rail_shift, creep,
-                                                 det, i, rows, normal)
-                out[k, i] = fy
+            fy, _ = profile_wheelset_contact(inp[k, i, 0], inp[k, i, 1], inp[k, i, 2],
+                                             inp[k, i, 3], inp[k, i, 4], inp[k, i, 5],
+                                             inp[k, i, 6], law, det, i, rows, normal)
+            out[k, i] = fy
 
 
 def _contact_law_share(model, track, irr, cpu_us_per_member_step: float, scheme: dict) -> dict:
@@ -170,14 +173,14 @@ def _contact_law_share(model, track, irr, cpu_us_per_member_step: float, scheme:
     inp = np.stack([X[:, iy] - W[:, it], X[:, ivy] - W[:, [N_INPUT + j for j in it]], X[:, ip],
                     X[:, ivp], W[:, ik], q[:, 0::2], q[:, 1::2]], axis=2)
     inp = np.ascontiguousarray(inp)
-    mode, patches, rail_shift, creep = sim._profile_arrays(model)
-    cp = sim._contact_params(model, v)
+    law = sim._contact_law(model, v)
+    loop = _linear_contact_loop if model.profile_contact is None else _profile_contact_loop
     out = np.zeros((inp.shape[0], 4))
-    _contact_loop(mode, inp[:10], cp, patches, rail_shift, creep, out[:10])  # compile
+    loop(law, inp[:10], out[:10])  # compile
     best = np.inf
     for _ in range(5):
         c1 = time.process_time()
-        _contact_loop(mode, inp, cp, patches, rail_shift, creep, out)
+        loop(law, inp, out)
         best = min(best, time.process_time() - c1)
     per_wheelset_ns = 1e9 * best / (4 * inp.shape[0])
     per_step = 4 * (1 + 1 / scheme["substeps"] if scheme["integrator"] == "etd3_pec" else 2)

@@ -5,6 +5,7 @@ import pytest
 
 from damperml.sim.contact import (
     ContactParameters,
+    LinearContactLaw,
     gravitational_stiffness,
     kalker_coefficients,
     shen_hedrick_elkins,
@@ -18,9 +19,9 @@ ARGS = {"speed_m_s": 44.4, "f11": 9.7e6, "f22": 8.8e6, "lam": 0.2, "r0": 0.46, "
 
 def call(y=0.0, vy=0.0, psi=0.0, dpsi=0.0, kappa=0.0, ql=54.5e3, qr=54.5e3):
     a = ARGS
-    return wheelset_contact(y, vy, psi, dpsi, kappa, ql, qr, a["speed_m_s"], a["f11"], a["f22"],
-                            a["lam"], a["r0"], a["b0"], a["mu"], a["clearance"], a["k_flange"],
-                            a["c_flange"], a["blend"])
+    law = LinearContactLaw(a["speed_m_s"], a["f11"], a["f22"], a["lam"], a["r0"], a["b0"],
+                           a["mu"], a["clearance"], a["k_flange"], a["c_flange"], a["blend"])
+    return wheelset_contact(y, vy, psi, dpsi, kappa, ql, qr, law)
 
 
 def test_kalker_coefficients_at_static_load_and_hertz_scaling():
@@ -175,15 +176,14 @@ def test_creep_table_follows_fastsim_linear_theory_and_saturation(creep_table):
 
 
 def _profile_call(coach, y=0.0, vy=0.0, psi=0.0, dpsi=0.0, kappa=0.0, ql=None, qr=None):
-    from damperml.sim.simulation import _contact_params
+    from damperml.sim.simulation import _contact_law
 
-    pc = coach.profile_contact
     q0 = coach.static_wheel_load_N
-    cpp = _contact_params(coach, 40.0)
+    law = _contact_law(coach, 40.0)
     out = np.zeros((1, 2, 8))
     fy, mz = profile_wheelset_contact(y, vy, psi, dpsi, kappa, q0 if ql is None else ql,
-                                      q0 if qr is None else qr, cpp, pc.patches, pc.rail_shift,
-                                      pc.creep, out, 0, np.zeros((2, 2, 12)), np.zeros((2, 4)))
+                                      q0 if qr is None else qr, law, out, 0,
+                                      np.zeros((2, 2, 12)), np.zeros((2, 4)))
     return fy, mz, out[0]
 
 

@@ -216,7 +216,7 @@ def test_output_forces_belong_to_the_output_states(profile_coach, zmigrod):
     """The wheel forces of a run come from the step loop's own evaluations; they equal the
     contact re-evaluated at the stored states and inputs, sample by sample (an off-by-one
     sample would differ by a step's change), and the last sample's (evaluated apart) too."""
-    from damperml.sim.simulation import _contact_params
+    from damperml.sim.simulation import _contact_law
 
     irr = TrackIrregularities(seed=1)
     kw = {"s_start_m": 598.0, "s_end_m": 604.0}
@@ -226,7 +226,7 @@ def test_output_forces_belong_to_the_output_states(profile_coach, zmigrod):
         m = profile_coach.with_damper_fractions({"2R": 0.5})
         W = InputProfile(m, zmigrod, irr, 160.0 / 3.6, kw["s_start_m"], kw["s_end_m"])(
             r.distance_m)[0]
-        _, det = nonlinear_forces(m, r.states, W, _contact_params(m, 160.0 / 3.6),
+        _, det = nonlinear_forces(m, r.states, W, _contact_law(m, 160.0 / 3.6),
                                   return_details=True)
         n = len(r.time_s)
         got = r.extra["creep_force_y_N"]
@@ -441,3 +441,56 @@ def test_profile_integrator_matches_solve_ivp_radau(profile_coach, zmigrod):
         errs.append((np.abs(r.states - x_ref).max(axis=0) / rng_).max())
     assert errs[0] < 0.01 and errs[1] < errs[0] / 3, errs
     _check_etd3(profile_coach, zmigrod, irr, None, kw, x_ref, rng_, errs[0])
+
+
+def test_importing_the_simulator_deletes_and_writes_nothing(tmp_path):
+    """Importing damperml.sim.simulation leaves every file of the package as it was, even
+    compiled-kernel cache files older than contact.py (the import used to delete those)."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import damperml
+
+    pkg = tmp_path / "damperml"
+    shutil.copytree(Path(damperml.__file__).parent, pkg,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    cache = pkg / "sim" / "__pycache__"
+    cache.mkdir()
+    stale = [cache / f"simulation._integrate_chunk-1.py{sys.version_info[0]}{sys.version_info[1]}"
+                      f".{ext}" for ext in ("nbi", "1.nbc")]
+    for f in stale:
+        f.write_bytes(b"stale")
+        os.utime(f, (1.0e9, 1.0e9))  # 2001: older than any contact.py
+
+    def snapshot():
+        return {str(p.relative_to(tmp_path)): (p.stat().st_size, p.stat().st_mtime_ns)
+                for p in tmp_path.rglob("*") if p.is_file()}
+
+    before = snapshot()
+    env = {**os.environ, "PYTHONPATH": str(tmp_path), "PYTHONDONTWRITEBYTECODE": "1"}
+    env.pop("NUMBA_CACHE_DIR", None)
+    subprocess.run([sys.executable, "-c", "import damperml.sim.simulation"], env=env, check=True,
+                   cwd=tmp_path)
+    assert snapshot() == before
+
+
+def test_kernel_cache_is_keyed_on_the_contact_law_source(monkeypatch):
+    """The compiled kernels inline contact.py: a change of its source changes their cache
+    key, so a stale kernel cannot be loaded (no file needs deleting)."""
+    from numba.core.registry import cpu_target
+
+    from damperml.sim import simulation as sim
+
+    for kernel in (sim._integrate_chunk, sim._nl_rows, sim._contact_details):
+        assert isinstance(kernel._cache, sim._KernelCache)
+    cache = sim._integrate_chunk._cache
+    sig = ("any signature",)
+    codegen = cpu_target.target_context.codegen()
+    key = cache._index_key(sig, codegen)
+    assert key[-1] == sim._dependency_digest()
+    monkeypatch.setattr(sim, "_dependency_digest", lambda: "contact.py edited")
+    assert cache._index_key(sig, codegen) != key
+    assert cache._index_key(sig, codegen)[:-1] == key[:-1]

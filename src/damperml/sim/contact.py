@@ -37,7 +37,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit  # compiles the per-step contact law used by the integrator
@@ -52,6 +52,8 @@ __all__ = [
     "PROFILE_PARAMS",
     "KERNEL_FIELDS",
     "ContactParameters",
+    "LinearContactLaw",
+    "ProfileContactLaw",
     "ProfileContact",
     "contact_input_digest",
     "creep_table_lookup",
@@ -220,9 +222,43 @@ def shen_hedrick_elkins(beta: Any) -> np.ndarray:
     return out
 
 
+class LinearContactLaw(NamedTuple):
+    """The constants of the linear contact law (:func:`wheelset_contact`) at one speed.
+
+    A value the compiled step loop takes as it is (numba types a NamedTuple of floats by
+    field), built by ``damperml.sim.simulation._contact_law``.
+
+    Attributes
+    ----------
+    speed_m_s : float
+        Vehicle speed V [m/s].
+    f11, f22 : float
+        Linear creep coefficients [N] (static load).
+    conicity, r0, b0 : float
+        Equivalent conicity lambda [-], rolling radius [m], contact half-distance [m].
+    mu : float
+        Friction coefficient [-].
+    clearance_m, k_flange_N_m, c_flange_Ns_m : float
+        Flangeway clearance [m], flange stiffness [N/m] and damping [N s/m].
+    blend_m : float
+        Half-width w [m] of the C1 onset of flange contact around the clearance (> 0).
+    """
+
+    speed_m_s: float
+    f11: float
+    f22: float
+    conicity: float
+    r0: float
+    b0: float
+    mu: float
+    clearance_m: float
+    k_flange_N_m: float
+    c_flange_Ns_m: float
+    blend_m: float
+
+
 @njit(cache=True)
-def wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, speed_m_s, f11, f22, lam,
-                     r0, b0, mu, clearance, k_flange, c_flange, blend):
+def wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, law):
     """Creepages and creep/flange forces of one wheelset (scalar, numba-compiled).
 
     Parameters
@@ -235,15 +271,8 @@ def wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, speed_m_s, f1
         Track curvature [1/m] at the wheelset.
     q_left, q_right : float
         Normal wheel loads [N] used for the friction limit.
-    speed_m_s : float
-    f11, f22 : float
-        Linear creep coefficients [N] (static load).
-    lam, r0, b0 : float
-        Conicity [-], rolling radius [m], contact half-distance [m].
-    mu, clearance, k_flange, c_flange : float
-        Friction [-], flangeway clearance [m], flange stiffness [N/m], damping [N s/m].
-    blend : float
-        Half-width w [m] of the C1 onset of flange contact around the clearance (> 0).
+    law : LinearContactLaw
+        Speed, creep coefficients, geometry, friction and flange constants.
 
     Returns
     -------
@@ -253,6 +282,10 @@ def wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, speed_m_s, f1
         lateral force of the left wheel [N] (the right wheel's linear forces are
         ``-FxL_lin`` and ``FyL_lin``) and the lateral flange force on each wheel [N].
     """
+    speed_m_s, f11, f22, lam, r0, b0 = (law.speed_m_s, law.f11, law.f22, law.conicity, law.r0,
+                                        law.b0)
+    mu, clearance, k_flange, c_flange = (law.mu, law.clearance_m, law.k_flange_N_m,
+                                         law.c_flange_Ns_m)
     xi_xl = -(lam * y_r / r0 + b0 * (dpsi / speed_m_s + kappa))
     xi_xr = -xi_xl
     xi_y = vy_r / speed_m_s - psi
@@ -279,7 +312,7 @@ def wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, speed_m_s, f1
     # dead band with a C1 blend over clearance +- w (the flange root's rising contact angle):
     # zero below clearance - w, k (e + w)^2 / 4w inside, k e beyond
     e = abs(y_r) - clearance
-    w = blend
+    w = law.blend_m
     if e > -w:
         push = k_flange * (e + w) * (e + w) / (4.0 * w) if e < w else k_flange * e
         if y_r > 0.0:  # wheelset moved left: left flange against the left rail
@@ -317,9 +350,59 @@ CREEP_TABLE_AB = tuple(float(v) for v in np.geomspace(0.2, 5.0, 9))
 LOAD_NODES_N = tuple(float(v) for v in np.arange(0.0, 160.0e3 + 1.0, 10.0e3))
 """Wheel loads [N] of the rail-deflection map's nodes (interpolated, clamped)."""
 
-PROFILE_PARAMS = ("speed_m_s", "f11", "f22", "conicity", "r0", "b0", "mu", "shear_modulus",
-                  "K_gy", "y0", "step", "q_step", "ab0", "dab", "t_max", "map_y0")
-"""Scalars of the profile kernel's parameter vector, in order."""
+class ProfileContactLaw(NamedTuple):
+    """The real-profile contact (:func:`profile_wheelset_contact`) at one speed: scalars and
+    tables, built by :func:`profile_params` (a value the compiled step loop takes as it is).
+
+    Attributes
+    ----------
+    speed_m_s : float
+        Vehicle speed V [m/s].
+    f11, f22, conicity, K_gy : float
+        The linear part about the centred wheelset the LinearSystem holds
+        (:class:`ProfileContact`): creep coefficients [N], conicity [-], gravitational
+        stiffness [N/m].
+    r0, b0 : float
+        Nominal rolling radius [m], contact half-distance [m].
+    mu, shear_modulus_Pa : float
+        Friction coefficient [-], shear modulus G [Pa].
+    y0_m, step_m : float
+        First shift and step [m] of the contact table's rows.
+    q_step_N : float
+        Wheel-load step [N] of the rail-deflection map's nodes (:data:`LOAD_NODES_N`).
+    log_ab0, dlog_ab : float
+        First node and step of the creep table's ``log(a/b)`` axis.
+    t_max : float
+        Largest node of the creep table's compressed creepage axes.
+    map_y0_m : float
+        First shift [m] of the rail-deflection map.
+    patches, rail_shift, creep : ndarray
+        :class:`ProfileContact`'s tables.
+    """
+
+    speed_m_s: float
+    f11: float
+    f22: float
+    conicity: float
+    r0: float
+    b0: float
+    mu: float
+    shear_modulus_Pa: float
+    K_gy: float
+    y0_m: float
+    step_m: float
+    q_step_N: float
+    log_ab0: float
+    dlog_ab: float
+    t_max: float
+    map_y0_m: float
+    patches: np.ndarray
+    rail_shift: np.ndarray
+    creep: np.ndarray
+
+
+PROFILE_PARAMS = ProfileContactLaw._fields[:16]
+"""Scalars of :class:`ProfileContactLaw`, in order (then its three tables)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -623,18 +706,16 @@ def _share_load(rows, o, q, normal):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, patches,
-                             rail_shift, creep, out, wi, rows, normal):  # pragma: no cover - compiled
+def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, law, out, wi, rows,
+                             normal):  # pragma: no cover - compiled
     """Real-profile contact of one wheelset (numba): forces and per-wheel details.
 
     Parameters
     ----------
     y_r, vy_r, psi, dpsi, kappa, q_left, q_right : float
         As :func:`wheelset_contact` (q: vertical wheel loads [N]).
-    cpp : ndarray
-        :data:`PROFILE_PARAMS`.
-    patches, rail_shift, creep : ndarray
-        :class:`ProfileContact`.
+    law : ProfileContactLaw
+        Scalars and tables (:func:`profile_params`).
     out : ndarray (n, 2, 8)
         ``out[wi]``, per wheel: ``F_x`` creep [N], ``F_y`` creep (lateral, track plane) [N],
         lateral normal force of the tread patch [N], of the flange patch [N], creepages
@@ -652,17 +733,20 @@ def profile_wheelset_contact(y_r, vy_r, psi, dpsi, kappa, q_left, q_right, cpp, 
     fy, mz : float
         Total lateral force [N] and yaw moment [N m] of the contact on the wheelset.
     """
-    v = cpp[0]
-    r0 = cpp[4]
-    mu = cpp[6]
-    g_mod = cpp[7]
-    y0 = cpp[9]
-    step = cpp[10]
-    q_step = cpp[11]
-    ab0 = cpp[12]
-    dab = cpp[13]
-    t_max = cpp[14]
-    map_y0 = cpp[15]
+    v = law.speed_m_s
+    r0 = law.r0
+    mu = law.mu
+    g_mod = law.shear_modulus_Pa
+    y0 = law.y0_m
+    step = law.step_m
+    q_step = law.q_step_N
+    ab0 = law.log_ab0
+    dab = law.dlog_ab
+    t_max = law.t_max
+    map_y0 = law.map_y0_m
+    patches = law.patches
+    rail_shift = law.rail_shift
+    creep = law.creep
     n_y = rail_shift.shape[1]
     n_q = rail_shift.shape[2]
     for side in range(2):
@@ -1000,10 +1084,13 @@ def load_profile_contact(contact_cfg: Mapping, static_wheel_load_N: float) -> Pr
 
 
 def profile_params(pc: ProfileContact, speed_m_s: float, r0: float, b0: float, mu: float,
-                   shear_modulus_Pa: float) -> np.ndarray:
-    """The kernel's scalar vector (:data:`PROFILE_PARAMS`) for a speed."""
+                   shear_modulus_Pa: float) -> ProfileContactLaw:
+    """The compiled step loop's :class:`ProfileContactLaw` of ``pc`` at a speed [m/s]."""
     ab = np.log(np.asarray(pc.ab_nodes))
-    return np.array([speed_m_s, pc.f11, pc.f22, pc.conicity, r0, b0, mu, shear_modulus_Pa,
-                     pc.K_gy, pc.table.y0_m, pc.table.step_m, LOAD_NODES_N[1] - LOAD_NODES_N[0],
-                     ab[0], ab[1] - ab[0], pc.t_max,
-                     -pc.table.step_m * ((pc.rail_shift.shape[1] - 1) // 2)])
+    # the scalars as float64 values, as they were when they travelled in one float vector
+    scalars = np.array([speed_m_s, pc.f11, pc.f22, pc.conicity, r0, b0, mu, shear_modulus_Pa,
+                        pc.K_gy, pc.table.y0_m, pc.table.step_m,
+                        LOAD_NODES_N[1] - LOAD_NODES_N[0], ab[0], ab[1] - ab[0], pc.t_max,
+                        -pc.table.step_m * ((pc.rail_shift.shape[1] - 1) // 2)])
+    return ProfileContactLaw(*(float(v) for v in scalars), patches=pc.patches,
+                             rail_shift=pc.rail_shift, creep=pc.creep)

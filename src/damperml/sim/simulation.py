@@ -13,8 +13,9 @@ is limited only by the much slower nonlinear forces. The per-step loop is compil
 the input response is one matrix product per chunk. A batch (several damper vectors on the
 same track, speed and irregularity realisation) is one state array. The contact is the coach's
 ``contact.model``: the linear law of :func:`damperml.sim.contact.wheelset_contact` (default) or
-the real-profile contact of :func:`damperml.sim.contact.profile_wheelset_contact`; the compiled
-loop branches on it per evaluation (the linear branch is the code before issue 13, unchanged).
+the real-profile contact of :func:`damperml.sim.contact.profile_wheelset_contact`, a value
+(:class:`~damperml.sim.contact.LinearContactLaw`, :class:`~damperml.sim.contact.ProfileContactLaw`)
+whose type selects the force evaluation: each law has its own compiled loop.
 
 Acceleration channels (:data:`damperml.channels.CHANNELS`) are specific forces [m/s^2] at the
 sensor point in the track-following frame of the sensor's body: vertical without static g;
@@ -31,10 +32,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.core.caching import FunctionCache
+from numba.extending import overload
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 from scipy.optimize import fsolve
@@ -44,7 +47,13 @@ from damperml.channels import CHANNELS, WHEELS
 from damperml.lti import hold_integrals
 from damperml.scenarios import DamperFractions
 from damperml.sim import contact
-from damperml.sim.contact import profile_params, profile_wheelset_contact, wheelset_contact
+from damperml.sim.contact import (
+    LinearContactLaw,
+    ProfileContactLaw,
+    profile_params,
+    profile_wheelset_contact,
+    wheelset_contact,
+)
 from damperml.sim.vehicle import (
     BODIES,
     DOF_NAMES,
@@ -79,24 +88,40 @@ __all__ = [
 ]
 
 
-def _drop_stale_numba_cache() -> None:
-    """Remove this module's numba cache if the contact law changed since it was compiled.
+_KERNEL_DEPENDENCIES = (contact,)
+"""Modules whose compiled functions the kernels below compile into themselves."""
 
-    numba keys a cached function on its own file only; the kernels here inline
-    :func:`damperml.sim.contact.wheelset_contact`, so an edit of contact.py must invalidate them.
+
+def _dependency_digest() -> str:
+    """sha256 of the source of :data:`_KERNEL_DEPENDENCIES` (read, never written)."""
+    h = hashlib.sha256()
+    for module in _KERNEL_DEPENDENCIES:
+        h.update(Path(module.__file__).read_bytes())
+    return h.hexdigest()
+
+
+class _KernelCache(FunctionCache):
+    """numba's on-disk cache of a kernel, keyed also on the contact law's source.
+
+    numba keys a cached function on its own file and bytecode only; the kernels here compile
+    :mod:`damperml.sim.contact`'s functions into themselves, so an edit of contact.py would be
+    served the kernels of the old law. With its digest in the index key, a changed contact.py
+    misses the cache and compiles afresh (the stale entries stay, unused), and importing this
+    module deletes nothing.
     """
-    here = Path(__file__).resolve()
-    try:
-        newest_dep = Path(contact.__file__).stat().st_mtime
-        for index in (here.parent / "__pycache__").glob(f"{here.stem}.*.nbi"):
-            if index.stat().st_mtime < newest_dep:
-                for f in index.parent.glob(index.name.rsplit(".", 2)[0] + ".*.nb[ic]"):
-                    f.unlink(missing_ok=True)
-    except OSError:  # a concurrent process got there first, or a read-only install
-        pass
+
+    def _index_key(self, sig, codegen):
+        return (*super()._index_key(sig, codegen), _dependency_digest())
 
 
-_drop_stale_numba_cache()
+def _kernel(**options: Any) -> Any:
+    """``numba.njit(cache=True, **options)`` with :class:`_KernelCache` as its cache."""
+    def compile_(fn):
+        dispatcher = njit(**options)(fn)
+        dispatcher._cache = _KernelCache(fn)  # what njit(cache=True) does, with the subclass
+        return dispatcher
+    return compile_
+
 
 N_STATE = 2 * N_DOF
 N_W = 2 * N_INPUT
@@ -399,12 +424,11 @@ def _discrete_system(lin: LinearSystem, h: float) -> _Discrete:
                      0.5 * (P1 + P2) @ lin.G)
 
 
-def _kernel_propagators(discs: Sequence[_Discrete]) -> tuple[np.ndarray, ...]:
-    """Phi, P0G, P1G, C3G of every member stacked and transposed, (nb, 52, 52),
-    (nb, 10, 52) x 3: the step loop propagates column by column (axpy over the rows
-    vectorises; the rows' dot products did not)."""
-    return tuple(np.ascontiguousarray(np.stack([getattr(d, name).T for d in discs]))
-                 for name in ("Phi", "P0G", "P1G", "C3G"))
+def _kernel_propagators(discs: Sequence[_Discrete]) -> "Propagators":
+    """Every member's Phi, P0G, P1G, C3G stacked and transposed, (nb, 52, 52),
+    (nb, 10, 52) x 3 (:class:`Propagators`)."""
+    return Propagators(*(np.ascontiguousarray(np.stack([getattr(d, name).T for d in discs]))
+                         for name in Propagators._fields))
 
 
 # -- critical speed ------------------------------------------------------------------------
@@ -483,105 +507,171 @@ def _bump_force(d, table_d, table_f, slope):
 
 
 @njit(cache=True, inline="always")
-def _wheel_loads(i, x, k, qin, Qx, qcols):  # pragma: no cover - compiled
-    """Left and right wheel loads of wheelset i [N] at step k: static part plus the state's
-    share."""
-    ql = qin[k, 2 * i]
-    qr = qin[k, 2 * i + 1]
-    for jj in range(qcols.shape[0]):
-        j = qcols[jj]
-        ql += Qx[2 * i, j] * x[j]
-        qr += Qx[2 * i + 1, j] * x[j]
+def _wheel_loads(i, x, b, k, fin, maps):  # pragma: no cover - compiled
+    """Left and right wheel loads of wheelset i [N] of member b at step k: the inputs' part
+    plus the state's share."""
+    ql = fin.qin[b, k, 2 * i]
+    qr = fin.qin[b, k, 2 * i + 1]
+    qx = maps.Qx
+    for jj in range(maps.qcols.shape[0]):
+        j = maps.qcols[jj]
+        ql += qx[b, 2 * i, j] * x[j]
+        qr += qx[b, 2 * i + 1, j] * x[j]
     return ql, qr
 
 
 @njit(cache=True, inline="always")
-def _bump_forces(x, k, bsin, Jbs, bcols, bt, bf, bslope, g):  # pragma: no cover - compiled
+def _bump_forces(x, k, fin, maps, g):  # pragma: no cover - compiled
     """The two secondary lateral bump-stop forces at step k into g[8], g[9]."""
     for s in range(2):
-        d = bsin[k, s]
-        for jj in range(bcols.shape[0]):
-            j = bcols[jj]
-            d += Jbs[s, j] * x[j]
-        g[8 + s] = _bump_force(d, bt, bf, bslope)
+        d = fin.bsin[k, s]
+        for jj in range(maps.bcols.shape[0]):
+            j = maps.bcols[jj]
+            d += maps.Jbs[s, j] * x[j]
+        g[8 + s] = _bump_force(d, maps.bump_m, maps.bump_N, maps.bump_slope)
 
 
-@njit(cache=True, inline="always")
-def _nl_forces(x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf, bslope, g,
-               qcols, bcols):
-    """Nonlinear generalised forces g (10,) at state x (52,) and the inputs' row k, writing
-    into g (inputs indexed, not sliced: no array views in the step loop)."""
-    v, f11, f22, lam, r0, b0, mu, clear, kf, cf, blend = (cp[0], cp[1], cp[2], cp[3], cp[4],
-                                                         cp[5], cp[6], cp[7], cp[8], cp[9],
-                                                         cp[10])
+def _linear_forces(law, x, b, k, fin, maps, g, det, rows, normal):  # pragma: no cover - compiled
+    """:func:`_nl_eval` of the linear contact law (:func:`damperml.sim.contact.wheelset_contact`):
+    g is the saturated creep forces minus their linear part (which the LinearSystem holds)
+    plus the flange forces."""
+    b0 = law.b0
     for i in range(4):
-        ql, qr = _wheel_loads(i, x, k, qin, Qx, qcols)
-        res = wheelset_contact(x[iy[i]] - yt[k, i], x[ivy[i]] - vyt[k, i], x[ip[i]], x[ivp[i]],
-                               kap[k, i],
-                               ql, qr, v, f11, f22, lam, r0, b0, mu, clear, kf, cf, blend)
+        ql, qr = _wheel_loads(i, x, b, k, fin, maps)
+        res = wheelset_contact(x[maps.iy[i]] - fin.yt[k, i], x[maps.ivy[i]] - fin.vyt[k, i],
+                               x[maps.ip[i]], x[maps.ivp[i]], fin.kap[k, i], ql, qr, law)
         fxl, fxr, fyl, fyr, fxl_lin, fy_lin, fl_l, fl_r = (res[3], res[4], res[5], res[6],
                                                            res[7], res[8], res[9], res[10])
         g[i] = (fyl - fy_lin) + (fyr - fy_lin) + fl_l + fl_r
         g[4 + i] = -b0 * (fxl - fxl_lin) + b0 * (fxr + fxl_lin)
-    _bump_forces(x, k, bsin, Jbs, bcols, bt, bf, bslope, g)
+    _bump_forces(x, k, fin, maps, g)
 
 
-@njit(cache=True, inline="always")
-def _nl_forces_profile(x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cpp, patches,
-                       rail_shift, creep, bt, bf, bslope, g, qcols, bcols, det, rows, normal):
-    """As :func:`_nl_forces` with the real-profile contact
+def _profile_forces(law, x, b, k, fin, maps, g, det, rows, normal):  # pragma: no cover - compiled
+    """:func:`_nl_eval` of the real-profile contact
     (:func:`damperml.sim.contact.profile_wheelset_contact`): g is the profile contact's lateral
     force and yaw moment minus the linear part the LinearSystem holds (linear creep with the
     quasi-linearised conicity and the gravitational stiffness K_gy; K_gpsi stays linear).
     ``det`` (4, 2, 8) receives the per-wheel details."""
-    v, f11, f22, lam, r0, b0, k_gy = cpp[0], cpp[1], cpp[2], cpp[3], cpp[4], cpp[5], cpp[8]
+    v, f11, f22, lam, r0, b0, k_gy = (law.speed_m_s, law.f11, law.f22, law.conicity, law.r0,
+                                      law.b0, law.K_gy)
     for i in range(4):
-        ql, qr = _wheel_loads(i, x, k, qin, Qx, qcols)
-        y_r = x[iy[i]] - yt[k, i]
-        vy_r = x[ivy[i]] - vyt[k, i]
-        psi = x[ip[i]]
-        dpsi = x[ivp[i]]
-        fy, mz = profile_wheelset_contact(y_r, vy_r, psi, dpsi, kap[k, i], ql, qr, cpp, patches,
-                                          rail_shift, creep, det, i, rows, normal)
+        ql, qr = _wheel_loads(i, x, b, k, fin, maps)
+        y_r = x[maps.iy[i]] - fin.yt[k, i]
+        vy_r = x[maps.ivy[i]] - fin.vyt[k, i]
+        psi = x[maps.ip[i]]
+        dpsi = x[maps.ivp[i]]
+        kap = fin.kap[k, i]
+        fy, mz = profile_wheelset_contact(y_r, vy_r, psi, dpsi, kap, ql, qr, law, det, i, rows,
+                                          normal)
         g[i] = fy + 2.0 * f22 * (vy_r / v - psi) + k_gy * y_r
-        g[4 + i] = mz + 2.0 * f11 * b0 * (lam * y_r / r0 + b0 * (dpsi / v + kap[k, i]))
-    _bump_forces(x, k, bsin, Jbs, bcols, bt, bf, bslope, g)
+        g[4 + i] = mz + 2.0 * f11 * b0 * (lam * y_r / r0 + b0 * (dpsi / v + kap))
+    _bump_forces(x, k, fin, maps, g)
 
 
-@njit(cache=True, inline="always")
-def _nl_eval(mode, x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf,
-             bslope, g, qcols, bcols, patches, rail_shift, creep, det, rows, normal):
-    """Nonlinear forces of either contact model (mode 0: linear, 1: profile) at the inputs'
-    row k."""
-    if mode == 0:
-        _nl_forces(x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf, bslope,
-                   g, qcols, bcols)
-    else:
-        _nl_forces_profile(x, k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, patches,
-                           rail_shift, creep, bt, bf, bslope, g, qcols, bcols, det, rows, normal)
+def _nl_eval(law, x, b, k, fin, maps, g, det, rows, normal):  # pragma: no cover - compiled
+    """Nonlinear generalised forces g (10,) of ``law``'s contact model at the state x (52,) of
+    member b and the inputs' row k, written into g (inputs indexed, not sliced: no array views
+    in the step loop); ``det``, ``rows``, ``normal``: the profile contact's details and
+    scratch. Compiled only: the implementation is chosen by the law's type (overload below),
+    so each contact model gets its own step loop with no branch on it."""
+    raise NotImplementedError("_nl_eval is compiled into the step loop only")
 
 
-@njit(cache=True, fastmath=True)
-def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip,
-                     ivp, cp, bt, bf, bslope, n_sub, out_X, out_G, out_D, qcols, bcols, mode,
-                     patches, rail_shift, creep, scheme, G_prev, first):
-    """Advance the batch X (nb, 52) over R.shape[1] steps; store every n_sub-th state.
+@overload(_nl_eval, inline="always")
+def _nl_eval_of_law(law, x, b, k, fin, maps, g, det, rows, normal):
+    cls = getattr(law, "instance_class", None)
+    if cls is LinearContactLaw:
+        return _linear_forces
+    if cls is ProfileContactLaw:
+        return _profile_forces
+    return None
 
-    ``Phi``, ``P0G``, ``P1G``, ``C3G``: every member's propagators, transposed
-    (:func:`_kernel_propagators`). ``scheme``: the index in :data:`INTEGRATORS` (0 etd2,
-    1 etd3, 2 etd3_pec); etd3's previous step's forces ``G_prev`` (nb, 10) carry over from
-    chunk to chunk (``first``: this chunk starts the run, whose first step has none and
+
+class Propagators(NamedTuple):
+    """Every batch member's discrete propagators, transposed (:func:`_kernel_propagators`):
+    the step loop propagates column by column (axpy over the rows vectorises; the rows' dot
+    products did not)."""
+
+    Phi: np.ndarray  # (nb, 52, 52) e^{A h}
+    P0G: np.ndarray  # (nb, 10, 52) P0 G: times g held over the step
+    P1G: np.ndarray  # (nb, 10, 52) P1 G: times g's slope over the step
+    C3G: np.ndarray  # (nb, 10, 52) (P1 + P2) G / 2: etd3's corrector
+
+
+class ForceInputs(NamedTuple):
+    """The inputs the nonlinear forces read, one row per step boundary k = 0 .. n of a chunk."""
+
+    yt: np.ndarray    # (n + 1, 4) lateral track position under each wheelset [m]
+    vyt: np.ndarray   # (n + 1, 4) its rate [m/s]
+    kap: np.ndarray   # (n + 1, 4) curvature under each wheelset [1/m]
+    qin: np.ndarray   # (nb, n + 1, 8) wheel loads from the inputs [N], per member
+    bsin: np.ndarray  # (n + 1, 2) bump-stop deflections from the inputs [m]
+
+
+class ForceMaps(NamedTuple):
+    """How a member's state enters the nonlinear forces (fixed over a run)."""
+
+    Qx: np.ndarray      # (nb, 8, 52) wheel loads per state [N], per member
+    qcols: np.ndarray   # state columns some member's Qx uses
+    Jbs: np.ndarray     # (2, 52) bump-stop deflections per state
+    bcols: np.ndarray   # state columns Jbs uses
+    iy: np.ndarray      # (4,) state index of each wheelset's lateral displacement
+    ivy: np.ndarray     # (4,) ... its velocity
+    ip: np.ndarray      # (4,) ... its yaw
+    ivp: np.ndarray     # (4,) ... its yaw rate
+    bump_m: np.ndarray  # bump-stop table: deflections [m]
+    bump_N: np.ndarray  # ... forces [N]
+    bump_slope: float   # force slope beyond the table [N/m]
+
+
+class Scheme(NamedTuple):
+    """An exponential predictor-corrector of :data:`INTEGRATORS` as the step loop runs it."""
+
+    substeps: int          # steps per output sample
+    adams_bashforth: bool  # etd3, etd3_pec: AB predictor, parabolic corrector (etd2: neither)
+    pec: bool              # etd3_pec: one force evaluation a step (plus one per output sample)
+
+
+_SCHEMES = {"etd2": (False, False), "etd3": (True, False), "etd3_pec": (True, True)}
+"""(adams_bashforth, pec) of each of :data:`INTEGRATORS`."""
+
+
+def _scheme(integrator: str, substeps: int) -> Scheme:
+    return Scheme(int(substeps), *_SCHEMES[integrator])
+
+
+class ChunkOutputs(NamedTuple):
+    """What the step loop stores at the output samples of a chunk."""
+
+    X: np.ndarray  # (nb, n_out, 52) the state after each output interval
+    G: np.ndarray  # (nb, n_out, 10) the forces at the state before each output interval
+    D: np.ndarray  # (nb, n_out or 0, 4, 2, 8) their per-wheel details (profile contact only)
+
+
+@_kernel(fastmath=True)
+def _integrate_chunk(X, G_prev, first, prop, R, fin, maps, law, scheme, out):
+    """Advance the batch X (nb, 52) over R.shape[1] steps; store every substeps-th state.
+
+    ``prop``: :class:`Propagators`; ``R`` (nb, n, 52): every member's input response over each
+    step; ``fin``, ``maps``: :class:`ForceInputs`, :class:`ForceMaps`; ``law``: the contact law
+    (:class:`damperml.sim.contact.LinearContactLaw` or
+    :class:`~damperml.sim.contact.ProfileContactLaw`, one compiled loop each); ``scheme``:
+    :class:`Scheme`. etd3's previous step's forces ``G_prev`` (nb, 10) carry over from chunk
+    to chunk (``first``: this chunk starts the run, whose first step has none and
     extrapolates nothing). A chunk starts on an output sample, where etd3_pec evaluates the
     state's forces anyway.
 
-    ``out_X[b, j]`` receives the state after step ``(j + 1) n_sub``; ``out_G[b, j]`` the forces
-    at the state before step ``j n_sub`` (the previous output sample: evaluated by the step
-    anyway), ``out_D[b, j]`` their per-wheel details (profile contact only).
-
-    ``mode`` 0: linear contact (``cp`` rows of :func:`_contact_params`); 1: real-profile
-    contact (``cp`` rows of :func:`damperml.sim.contact.profile_params`, with its tables)."""
+    ``out.X[b, j]`` (:class:`ChunkOutputs`) receives the state after step
+    ``(j + 1) substeps``; ``out.G[b, j]`` the forces at the state before step ``j substeps``
+    (the previous output sample: evaluated by the step anyway), ``out.D[b, j]`` their
+    per-wheel details (when ``out.D`` has rows: the profile contact)."""
     nb, n = X.shape
     nsteps = R.shape[1]
+    n_sub = scheme.substeps
+    ab = scheme.adams_bashforth
+    pec = scheme.pec
+    details = out.D.shape[1] != 0
     ng = 10
     g0 = np.zeros(ng)
     g1 = np.zeros(ng)
@@ -593,33 +683,28 @@ def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs,
     for b in range(nb):
         k_out = 0
         x = X[b].copy()
-        phi = Phi[b]
-        p0g = P0G[b]
-        p1g = P1G[b]
-        c3g = C3G[b]
+        phi = prop.Phi[b]
+        p0g = prop.P0G[b]
+        p1g = prop.P1G[b]
+        c3g = prop.C3G[b]
         gm = G_prev[b]
         rb = R[b]
-        qxb = Qx[b]
-        qb = qin[b]
-        cpb = cp[b]
         for k in range(nsteps):
-            if scheme != 2 or k % n_sub == 0:
-                _nl_eval(mode, x, k, yt, vyt, kap, qb, bsin, qxb, Jbs, iy, ivy, ip, ivp, cpb, bt,
-                         bf, bslope, g0, qcols, bcols, patches, rail_shift, creep, det, rows,
-                         normal)
+            if not pec or k % n_sub == 0:
+                _nl_eval(law, x, b, k, fin, maps, g0, det, rows, normal)
             else:  # etd3_pec: the forces at the last step's predicted state (same input row)
                 for c in range(ng):
                     g0[c] = g1[c]
             if k % n_sub == 0:
                 j = k // n_sub
                 for c in range(ng):
-                    out_G[b, j, c] = g0[c]
-                if mode == 1:
+                    out.G[b, j, c] = g0[c]
+                if details:
                     for i in range(4):
                         for side in range(2):
                             for f in range(8):
-                                out_D[b, j, i, side, f] = det[i, side, f]
-            if scheme != 0 and first and k == 0:
+                                out.D[b, j, i, side, f] = det[i, side, f]
+            if ab and first and k == 0:
                 for c in range(ng):
                     gm[c] = g0[c]
             # predictor; column form (axpy over the rows): vectorises; phi, p0g are transposed
@@ -633,18 +718,17 @@ def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs,
                 gc = g0[c]
                 for r in range(n):
                     xp[r] += p0g[c, r] * gc
-            if scheme != 0:  # Adams-Bashforth: g extrapolated along its last slope
+            if ab:  # Adams-Bashforth: g extrapolated along its last slope
                 for c in range(ng):
                     gc = g0[c] - gm[c]
                     for r in range(n):
                         xp[r] += p1g[c, r] * gc
-            _nl_eval(mode, xp, k + 1, yt, vyt, kap, qb, bsin, qxb, Jbs, iy, ivy, ip, ivp, cpb, bt,
-                     bf, bslope, g1, qcols, bcols, patches, rail_shift, creep, det, rows, normal)
+            _nl_eval(law, xp, b, k + 1, fin, maps, g1, det, rows, normal)
             # corrector: etd2 g linear from g_n to g(x*); etd3 the parabola through g_{n-1},
             # g_n, g(x*) (x+ - x* = (P1 + P2) G / 2 times its second difference)
             for r in range(n):
                 x[r] = xp[r]
-            if scheme != 0:
+            if ab:
                 for c in range(ng):
                     gc = g1[c] - 2.0 * g0[c] + gm[c]
                     gm[c] = g0[c]
@@ -657,27 +741,24 @@ def _integrate_chunk(X, Phi, P0G, P1G, C3G, R, yt, vyt, kap, qin, bsin, Qx, Jbs,
                         x[r] += p1g[c, r] * gc
             if (k + 1) % n_sub == 0:
                 for r in range(n):
-                    out_X[b, k_out, r] = x[r]
+                    out.X[b, k_out, r] = x[r]
                 k_out += 1
         X[b] = x
     return k_out
 
 
-@njit(cache=True)
-def _contact_details(x_all, yt, vyt, kap, qx_all, cp, out):
-    """Per-wheel contact quantities at output samples: out (n, 8, 6) =
+@_kernel()
+def _contact_details(x_all, yt, vyt, kap, qx_all, law, out):
+    """Per-wheel contact quantities of the linear law at output samples: out (n, 8, 6) =
     (creepage_x, creepage_y, Fx, Fy, flange, Q_qs)."""
-    v, f11, f22, lam, r0, b0, mu, clear, kf, cf, blend = (cp[0], cp[1], cp[2], cp[3], cp[4],
-                                                         cp[5], cp[6], cp[7], cp[8], cp[9],
-                                                         cp[10])
     n = x_all.shape[0]
     for k in range(n):
         for i in range(4):
             ql = qx_all[k, 2 * i]
             qr = qx_all[k, 2 * i + 1]
             res = wheelset_contact(x_all[k, 4 * i], x_all[k, 4 * i + 1] - vyt[k, i],
-                                   x_all[k, 4 * i + 2], x_all[k, 4 * i + 3], kap[k, i], ql, qr, v,
-                                   f11, f22, lam, r0, b0, mu, clear, kf, cf, blend)
+                                   x_all[k, 4 * i + 2], x_all[k, 4 * i + 3], kap[k, i], ql, qr,
+                                   law)
             out[k, 2 * i, 0] = res[0]
             out[k, 2 * i + 1, 0] = res[1]
             out[k, 2 * i, 1] = res[2]
@@ -702,25 +783,33 @@ def _nonzero_columns(qx: np.ndarray, jbs_q: np.ndarray) -> tuple[np.ndarray, np.
     return qcols, bcols
 
 
-def _contact_params(model: CoachModel, v: float) -> np.ndarray:
+def _contact_law(model: CoachModel, v: float) -> LinearContactLaw | ProfileContactLaw:
+    """The coach's contact law at the speed v [m/s], as the compiled loops take it."""
     c = model.contact
     if model.profile_contact is not None:
         return profile_params(model.profile_contact, v, model.r0, model.b0,
                               c.friction_coefficient, c.shear_modulus_Pa)
-    return np.array([v, model.f11, model.f22, model.conicity, model.r0, model.b0,
-                     c.friction_coefficient, c.flangeway_clearance_m, c.flange_stiffness_N_m,
-                     c.flange_damping_Ns_m, c.flange_blend_m])
+    return LinearContactLaw(*(float(x) for x in (
+        v, model.f11, model.f22, model.conicity, model.r0, model.b0, c.friction_coefficient,
+        c.flangeway_clearance_m, c.flange_stiffness_N_m, c.flange_damping_Ns_m,
+        c.flange_blend_m)))
 
 
-_NO_TABLES = (np.zeros((2, 2, 2, 12)), np.zeros((2, 2, 2)), np.zeros((2, 2, 2, 2, 2)))
+def _same_law(a: LinearContactLaw | ProfileContactLaw,
+              b: LinearContactLaw | ProfileContactLaw) -> bool:
+    """Equal contact laws: the same type, scalars and tables."""
+    return type(a) is type(b) and all(
+        np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y for x, y in zip(a, b))
 
 
-def _profile_arrays(model: CoachModel) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """Kernel mode (0 linear, 1 profile) and the profile contact's tables (dummies if linear)."""
-    pc = model.profile_contact
-    if pc is None:
-        return (0, *_NO_TABLES)
-    return 1, pc.patches, pc.rail_shift, pc.creep
+def _force_maps(m: CoachModel, Qx: np.ndarray) -> ForceMaps:
+    """:class:`ForceMaps` of the coach ``m`` with the wheel-load rows ``Qx`` (nb, 8, 52)."""
+    iy, ivy, ip, ivp = _index_arrays()
+    qcols, bcols = _nonzero_columns(Qx, m.bump_rows[:, :N_DOF])
+    bt, bf = m.bump_table_m, m.bump_table_N
+    return ForceMaps(Qx=np.ascontiguousarray(Qx), qcols=qcols, Jbs=_bump_state_rows(m),
+                     bcols=bcols, iy=iy, ivy=ivy, ip=ip, ivp=ivp, bump_m=bt, bump_N=bf,
+                     bump_slope=float((bf[-1] - bf[-2]) / (bt[-1] - bt[-2])))
 
 
 def _index_arrays():
@@ -828,30 +917,17 @@ class _BatchMatrices:
     """Every batch member's discrete system and contact data, stacked for the kernel."""
 
     discs: list[_Discrete]
-    Phi: np.ndarray      # (nb, 52, 52), transposed (_kernel_propagators)
-    P0G: np.ndarray      # (nb, 10, 52), transposed
-    P1G: np.ndarray      # (nb, 10, 52), transposed
-    C3G: np.ndarray      # (nb, 10, 52), transposed (etd3's corrector)
+    prop: Propagators    # (nb, ...) transposed (_kernel_propagators)
     B_stack: np.ndarray  # (176, nb * 52): input response of [w_n, w_n+1]
     b_used: np.ndarray   # (176,) inputs some member responds to
     Q0: tuple            # static wheel load per member [N]
     Qx_list: tuple       # per member (8, 52)
     Qw_list: tuple       # per member (8, 88)
-    Qx_all: np.ndarray   # (nb, 8, 52)
     Qw_all: np.ndarray   # (88, nb * 8)
     Q0_all: np.ndarray   # (1, nb, 1)
-    cps: np.ndarray      # (nb, 11) contact parameters
-    Jbs: np.ndarray      # (2, 52) bump-stop deflection per state
+    maps: ForceMaps      # its Qx: (nb, 8, 52)
     Jbs_u: np.ndarray    # (2, 44) bump-stop deflection per input
-    bump_table_m: np.ndarray
-    bump_table_N: np.ndarray
-    bump_slope: float
-    qcols: np.ndarray
-    bcols: np.ndarray
-    mode: int = 0            # 0: linear contact, 1: real-profile contact
-    patches: np.ndarray = field(default_factory=lambda: _NO_TABLES[0])
-    rail_shift: np.ndarray = field(default_factory=lambda: _NO_TABLES[1])
-    creep: np.ndarray = field(default_factory=lambda: _NO_TABLES[2])
+    law: LinearContactLaw | ProfileContactLaw  # the batch's one contact law
 
 
 def _stack_matrices(models: Sequence[CoachModel], grid: _BatchGrid) -> _BatchMatrices:
@@ -860,32 +936,24 @@ def _stack_matrices(models: Sequence[CoachModel], grid: _BatchGrid) -> _BatchMat
     B_stack = np.ascontiguousarray(np.concatenate(
         [np.concatenate([d.Bd0, d.Bd1], axis=1) for d in discs], axis=0).T)  # (176, nb * 52)
     Q0, Qx_list, Qw_list = zip(*[m.wheel_load_matrices() for m in models])
-    Qx_all = np.ascontiguousarray(np.stack(Qx_list))
-    bt, bf = models[0].bump_table_m, models[0].bump_table_N
-    Jbs_x = np.ascontiguousarray(models[0].bump_rows[:, :N_DOF])
-    Jbs = _bump_state_rows(models[0])
-    qcols, bcols = _nonzero_columns(Qx_all, Jbs_x)
     modes = {m.contact_model for m in models}
     if len(modes) != 1:
         raise ValueError(f"a batch needs one contact model; got {sorted(modes)}")
-    mode, patches, rail_shift, creep = _profile_arrays(models[0])
-    Phi_t, P0G_t, P1G_t, C3G_t = _kernel_propagators(discs)
+    # damper faults leave the contact as it is: one law serves the batch
+    law = _contact_law(models[0], grid.speed_m_s)
+    if not all(_same_law(law, _contact_law(m, grid.speed_m_s)) for m in models[1:]):
+        raise ValueError("a batch needs one contact law; its members' contact constants differ")
     return _BatchMatrices(
         discs=discs,
-        Phi=Phi_t,
-        P0G=P0G_t,
-        P1G=P1G_t,
-        C3G=C3G_t,
+        prop=_kernel_propagators(discs),
         B_stack=B_stack,
         b_used=np.any(B_stack != 0.0, axis=1),
-        Q0=Q0, Qx_list=Qx_list, Qw_list=Qw_list, Qx_all=Qx_all,
+        Q0=Q0, Qx_list=Qx_list, Qw_list=Qw_list,
         Qw_all=np.ascontiguousarray(np.concatenate(Qw_list, axis=0).T),  # (88, nb * 8)
         Q0_all=np.asarray(Q0, dtype=float)[None, :, None],
-        cps=np.ascontiguousarray(np.stack([_contact_params(m, grid.speed_m_s) for m in models])),
-        Jbs=Jbs, Jbs_u=models[0].bump_rows[:, N_DOF:],
-        bump_table_m=bt, bump_table_N=bf, bump_slope=float((bf[-1] - bf[-2]) / (bt[-1] - bt[-2])),
-        qcols=qcols, bcols=bcols, mode=mode, patches=patches, rail_shift=rail_shift,
-        creep=creep,
+        maps=_force_maps(models[0], np.stack(Qx_list)),
+        Jbs_u=models[0].bump_rows[:, N_DOF:],
+        law=law,
     )
 
 
@@ -910,13 +978,13 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
     """
     nb, substeps, h, v = len(models), grid.substeps, grid.step_s, grid.speed_m_s
     s_start, n_out, n_steps = grid.s_start_m, grid.n_out, grid.n_steps
-    iy, ivy, ip, ivp = _index_arrays()
+    iy = mats.maps.iy
     it, ik = _TRACK_Y_INPUTS, _CURVATURE_INPUTS
 
     # initial state: nonlinear quasi-static equilibrium under the inputs at the start
     w0, _, _ = profile(np.array([s_start]))
-    X = np.stack([quasi_static_state(m, d.lin, w0[0], c)
-                  for m, d, c in zip(models, mats.discs, mats.cps)])
+    X = np.stack([quasi_static_state(m, d.lin, w0[0], mats.law)
+                  for m, d in zip(models, mats.discs)])
     out_X = np.zeros((nb, n_out, N_STATE))
     out_X[:, 0] = X
     out_W = np.zeros((n_out, N_W))
@@ -924,9 +992,9 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
     out_W[0] = w0[0]
     out_rail[0] = profile(np.array([s_start]))[1][0]
     out_G = np.zeros((nb, n_out, 10))
-    profile_mode = mats.mode == 1
+    profile_mode = isinstance(mats.law, ProfileContactLaw)
     out_D = np.zeros((nb, n_out, 4, 2, 8)) if profile_mode else None
-    scheme = INTEGRATORS.index(grid.integrator)
+    scheme = _scheme(grid.integrator, substeps)
     G_prev = np.zeros((nb, 10))
     k_done = 0
     chunk = CHUNK_STEPS - CHUNK_STEPS % substeps
@@ -942,23 +1010,21 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
         used = np.flatnonzero(mats.b_used & np.any(wcat != 0.0, axis=0))
         R = (wcat[:, used] @ mats.B_stack[used]).reshape(len(ks) - 1, nb, N_STATE)
         R = np.ascontiguousarray(R.transpose(1, 0, 2))
-        yt = np.ascontiguousarray(W[:, it])
-        vyt = np.ascontiguousarray(W[:, [N_INPUT + j for j in it]])
-        kap = np.ascontiguousarray(W[:, ik])
-        qin = np.ascontiguousarray(
-            ((W @ mats.Qw_all).reshape(len(ks), nb, 8) + mats.Q0_all).transpose(1, 0, 2))
-        bsin = np.ascontiguousarray(W[:, :N_INPUT] @ mats.Jbs_u.T)
+        fin = ForceInputs(
+            yt=np.ascontiguousarray(W[:, it]),
+            vyt=np.ascontiguousarray(W[:, [N_INPUT + j for j in it]]),
+            kap=np.ascontiguousarray(W[:, ik]),
+            qin=np.ascontiguousarray(
+                ((W @ mats.Qw_all).reshape(len(ks), nb, 8) + mats.Q0_all).transpose(1, 0, 2)),
+            bsin=np.ascontiguousarray(W[:, :N_INPUT] @ mats.Jbs_u.T))
         n_chunk_out = (k1 - k_done) // substeps
         o0 = k_done // substeps + 1
         buf = np.zeros((nb, n_chunk_out, N_STATE))
         # forces at outputs o0 - 1 ... (before each output interval's first step)
         g_buf = np.zeros((nb, n_chunk_out, 10))
         d_buf = np.zeros((nb, n_chunk_out if profile_mode else 0, 4, 2, 8))
-        _integrate_chunk(X, mats.Phi, mats.P0G, mats.P1G, mats.C3G, R, yt, vyt, kap, qin, bsin,
-                         mats.Qx_all, mats.Jbs, iy, ivy, ip, ivp, mats.cps, mats.bump_table_m,
-                         mats.bump_table_N, mats.bump_slope, substeps, buf, g_buf, d_buf,
-                         mats.qcols, mats.bcols, mats.mode, mats.patches, mats.rail_shift,
-                         mats.creep, scheme, G_prev, k_done == 0)
+        _integrate_chunk(X, G_prev, k_done == 0, mats.prop, R, fin, mats.maps, mats.law, scheme,
+                         ChunkOutputs(buf, g_buf, d_buf))
         out_X[:, o0:o0 + n_chunk_out] = buf
         out_G[:, o0 - 1:o0 - 1 + n_chunk_out] = g_buf
         if profile_mode:
@@ -975,8 +1041,8 @@ def _integrate_batch(models: Sequence[CoachModel], mats: _BatchMatrices, profile
                 f"{fractions[b].as_dict()})")
         k_done = k1
     # the last sample's forces: the only ones no step evaluates
-    for b, (m, c) in enumerate(zip(models, mats.cps)):
-        g, det = nonlinear_forces(m, out_X[b, -1:], out_W[-1:], c, return_details=True)
+    for b, m in enumerate(models):
+        g, det = nonlinear_forces(m, out_X[b, -1:], out_W[-1:], mats.law, return_details=True)
         out_G[b, -1] = g[0]
         if profile_mode:
             out_D[b, -1] = det[0]
@@ -1089,7 +1155,7 @@ def _batch_results(models: Sequence[CoachModel], mats: _BatchMatrices, grid: _Ba
     for b, m in enumerate(models):
         res = _postprocess(m, mats.discs[b].lin, out_X[b], out_G[b],
                            None if out_D is None else out_D[b], out_W, out_rail, mats.Qx_list[b],
-                           mats.Qw_list[b], mats.Q0[b], mats.cps[b], t_out, s_out)
+                           mats.Qw_list[b], mats.Q0[b], mats.law, t_out, s_out)
         if sensor_noise:
             res.acc = res.acc + gen.normal(0.0, sensor_noise, res.acc.shape)
         res.meta = {"speed_kmh": grid.speed_kmh, "damper_fractions": fractions[b],
@@ -1108,8 +1174,9 @@ def _batch_results(models: Sequence[CoachModel], mats: _BatchMatrices, grid: _Ba
 
 def _postprocess(m: CoachModel, lin: LinearSystem, X: np.ndarray, g: np.ndarray,
                  pdet: np.ndarray | None, W: np.ndarray,
-                 rail: np.ndarray, Qx: np.ndarray, Qw: np.ndarray, Q0: float, cp: np.ndarray,
-                 t_out: np.ndarray, s_out: np.ndarray) -> RunResult:
+                 rail: np.ndarray, Qx: np.ndarray, Qw: np.ndarray, Q0: float,
+                 law: LinearContactLaw | ProfileContactLaw, t_out: np.ndarray,
+                 s_out: np.ndarray) -> RunResult:
     """One member's channels and wheel forces from its output states X, nonlinear forces g
     (n, 10) and, for the profile contact, their per-wheel details pdet (n, 4, 2, 8)."""
     n = X.shape[0]
@@ -1127,7 +1194,7 @@ def _postprocess(m: CoachModel, lin: LinearSystem, X: np.ndarray, g: np.ndarray,
         det = np.zeros((n, 8, 6))
         vyt = np.ascontiguousarray(W[:, [N_INPUT + j for j in it]])
         _contact_details(np.ascontiguousarray(cols), vyt, vyt, np.ascontiguousarray(W[:, ik]),
-                         np.ascontiguousarray(qqs), cp, det)
+                         np.ascontiguousarray(qqs), law, det)
     # dynamic load: wheelset inertia in z, roll and lateral (roll moment r0 m_w y'')
     m_w = m.bodies["ws1"].mass_kg
     i_wx = m.bodies["ws1"].inertia_kgm2[0]
@@ -1173,44 +1240,37 @@ def _profile_extra(det: np.ndarray, q_dyn: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def nonlinear_forces(m: CoachModel, X: np.ndarray, W: np.ndarray, cp: np.ndarray,
+def nonlinear_forces(m: CoachModel, X: np.ndarray, W: np.ndarray,
+                     law: LinearContactLaw | ProfileContactLaw,
                      return_details: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """Nonlinear generalised forces g (n, 10) for states X (n, 52) and inputs W (n, 88).
+    """Nonlinear generalised forces g (n, 10) for states X (n, 52) and inputs W (n, 88) under
+    the contact law ``law`` (``_contact_law(m, v)``).
 
     With ``return_details`` (profile contact) also the per-wheel details (n, 4, 2, 8) of
     :func:`damperml.sim.contact.profile_wheelset_contact` (zeros for the linear contact)."""
     Q0, Qx, Qw = m.wheel_load_matrices()
-    iy, ivy, ip, ivp = _index_arrays()
     it, ik = _TRACK_Y_INPUTS, _CURVATURE_INPUTS
-    Jbs = _bump_state_rows(m)
-    qin = np.ascontiguousarray(Q0 + W @ Qw.T)
-    bsin = np.ascontiguousarray(W[:, :N_INPUT] @ m.bump_rows[:, N_DOF:].T)
-    yt = np.ascontiguousarray(W[:, it])
-    vyt = np.ascontiguousarray(W[:, [N_INPUT + j for j in it]])
-    kap = np.ascontiguousarray(W[:, ik])
-    bt, bf = m.bump_table_m, m.bump_table_N
-    bslope = float((bf[-1] - bf[-2]) / (bt[-1] - bt[-2]))
+    fin = ForceInputs(
+        yt=np.ascontiguousarray(W[:, it]),
+        vyt=np.ascontiguousarray(W[:, [N_INPUT + j for j in it]]),
+        kap=np.ascontiguousarray(W[:, ik]),
+        qin=np.ascontiguousarray((Q0 + W @ Qw.T)[None]),
+        bsin=np.ascontiguousarray(W[:, :N_INPUT] @ m.bump_rows[:, N_DOF:].T))
     out = np.zeros((X.shape[0], 10))
-    qcols, bcols = _nonzero_columns(Qx[None], m.bump_rows[:, :N_DOF])
-    mode, patches, rail_shift, creep = _profile_arrays(m)
     det = np.zeros((X.shape[0], 4, 2, 8))
-    _nl_rows(np.ascontiguousarray(X), yt, vyt, kap, qin, bsin, np.ascontiguousarray(Qx), Jbs,
-             iy, ivy, ip, ivp, cp, bt, bf, bslope, out, qcols, bcols, mode, patches, rail_shift,
-             creep, det)
+    _nl_rows(law, np.ascontiguousarray(X), fin, _force_maps(m, Qx[None]), out, det)
     if return_details:
         return out, det
     return out
 
 
-@njit(cache=True)
-def _nl_rows(X, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf, bslope, out,
-             qcols, bcols, mode, patches, rail_shift, creep, det_out):
+@_kernel()
+def _nl_rows(law, X, fin, maps, out, det_out):
+    """:func:`_nl_eval` of member 0 at every row k of X, into out[k] and det_out[k]."""
     rows = np.zeros((2, 2, 12))
     normal = np.zeros((2, 4))
     for k in range(X.shape[0]):
-        _nl_eval(mode, X[k], k, yt, vyt, kap, qin, bsin, Qx, Jbs, iy, ivy, ip, ivp, cp, bt, bf,
-                 bslope, out[k], qcols, bcols, patches, rail_shift, creep, det_out[k], rows,
-                 normal)
+        _nl_eval(law, X[k], 0, k, fin, maps, out[k], det_out[k], rows, normal)
 
 
 def simulate(
@@ -1242,7 +1302,8 @@ def simulate(
                           sensor_noise=sensor_noise, rng=rng, **kwargs)[0]
 
 
-def quasi_static_state(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.ndarray) -> np.ndarray:
+def quasi_static_state(m: CoachModel, lin: LinearSystem, w: np.ndarray,
+                       law: LinearContactLaw | ProfileContactLaw) -> np.ndarray:
     """Quasi-static state (52,) under the inputs ``w = [u; u']`` at the start of a run.
 
     Velocities follow the inputs quasi-statically, ``q' = K^-1 F_u u'`` (the vehicle moving
@@ -1259,7 +1320,7 @@ def quasi_static_state(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.n
 
     def residual(q):
         x = np.concatenate([q, qd])
-        g = nonlinear_forces(m, x[None, :], w[None, :], cp)[0]
+        g = nonlinear_forces(m, x[None, :], w[None, :], law)[0]
         return (lin.K @ q - f_ext - lin.L_nl @ g) / 1e4
 
     q, _info, ier, msg = fsolve(residual, q_lin, full_output=True, xtol=1e-12)
@@ -1269,7 +1330,7 @@ def quasi_static_state(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.n
         # table: a damped Newton from the linear solution, steps of at most 1 mm
         def residual_rows(qs):
             xs = np.hstack([qs, np.repeat(qd[None, :], qs.shape[0], axis=0)])
-            g = nonlinear_forces(m, xs, np.repeat(w[None, :], qs.shape[0], axis=0), cp)
+            g = nonlinear_forces(m, xs, np.repeat(w[None, :], qs.shape[0], axis=0), law)
             return (qs @ lin.K.T - f_ext - g @ lin.L_nl.T) / 1e4
 
         q, ok = _damped_newton(residual_rows, q_lin, max_step_m=1e-3, tol=1e-3)
@@ -1277,7 +1338,7 @@ def quasi_static_state(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.n
             # no steady state near: on the flange root (local conicity 0.3) a wheelset may
             # oscillate under the start's inputs. The run starts in motion instead: the state
             # after 1.5 s under the start's inputs frozen (docs/vehicle.md)
-            x = _relax(m, lin, w, cp, np.concatenate([q, np.zeros_like(q)]))
+            x = _relax(m, lin, w, law, np.concatenate([q, np.zeros_like(q)]))
             if np.all(np.isfinite(x)):
                 return np.concatenate([x[:N_DOF], qd + x[N_DOF:]])
         ier = 1 if ok else ier
@@ -1286,33 +1347,28 @@ def quasi_static_state(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.n
     return np.concatenate([q, qd])
 
 
-def _relax(m: CoachModel, lin: LinearSystem, w: np.ndarray, cp: np.ndarray, x0: np.ndarray,
-           seconds: float = 1.5, steps_per_s: int = 1600) -> np.ndarray:
+def _relax(m: CoachModel, lin: LinearSystem, w: np.ndarray,
+           law: LinearContactLaw | ProfileContactLaw, x0: np.ndarray, seconds: float = 1.5,
+           steps_per_s: int = 1600) -> np.ndarray:
     """The state after ``seconds`` of motion under the inputs ``w`` frozen (rates zeroed) from
-    ``x0``: the compiled integrator on a constant input (dynamic relaxation)."""
+    ``x0``: the compiled integrator (etd2) on a constant input (dynamic relaxation)."""
     wf = np.array(w, dtype=float)
     wf[N_INPUT:] = 0.0
     n = int(round(seconds * steps_per_s))
     disc = _discrete_system(lin, 1.0 / steps_per_s)
     q0, qx, qw = m.wheel_load_matrices()
-    iy, ivy, ip, ivp = _index_arrays()
     it, ik = _TRACK_Y_INPUTS, _CURVATURE_INPUTS
-    jbs = _bump_state_rows(m)
-    bt, bf = m.bump_table_m, m.bump_table_N
-    qcols, bcols = _nonzero_columns(qx[None], m.bump_rows[:, :N_DOF])
-    mode, patches, rail_shift, creep = _profile_arrays(m)
     X = np.ascontiguousarray(x0[None, :], dtype=float)
     R = np.ascontiguousarray(np.broadcast_to((disc.Bd0 + disc.Bd1) @ wf, (1, n, N_STATE)))
     rows = lambda v: np.ascontiguousarray(np.broadcast_to(v, (n + 1, len(v))))
-    out = np.zeros((1, 1, N_STATE))
-    _integrate_chunk(X, *_kernel_propagators([disc]), R, rows(wf[it]), rows(np.zeros(4)),
-                     rows(wf[ik]),
-                     np.ascontiguousarray(rows(q0 + qw @ wf)[None]),
-                     rows(wf[:N_INPUT] @ m.bump_rows[:, N_DOF:].T), np.ascontiguousarray(qx[None]),
-                     jbs, iy, ivy, ip, ivp, np.ascontiguousarray(cp[None]), bt, bf,
-                     float((bf[-1] - bf[-2]) / (bt[-1] - bt[-2])), n, out, np.zeros((1, 1, 10)),
-                     np.zeros((1, 1 if mode == 1 else 0, 4, 2, 8)), qcols, bcols, mode, patches,
-                     rail_shift, creep, 0, np.zeros((1, 10)), True)
+    fin = ForceInputs(yt=rows(wf[it]), vyt=rows(np.zeros(4)), kap=rows(wf[ik]),
+                      qin=np.ascontiguousarray(rows(q0 + qw @ wf)[None]),
+                      bsin=rows(wf[:N_INPUT] @ m.bump_rows[:, N_DOF:].T))
+    details = 1 if isinstance(law, ProfileContactLaw) else 0
+    out = ChunkOutputs(np.zeros((1, 1, N_STATE)), np.zeros((1, 1, 10)),
+                       np.zeros((1, details, 4, 2, 8)))
+    _integrate_chunk(X, np.zeros((1, 10)), True, _kernel_propagators([disc]), R, fin,
+                     _force_maps(m, qx[None]), law, _scheme("etd2", n), out)
     return X[0]
 
 
@@ -1378,13 +1434,13 @@ def reference_solve_ivp(model: CoachModel, layout: Any, irregularities: Any, spe
     t_eval = np.arange(n_out) / fs_hz
     profile = InputProfile(m, layout, irregularities, v, s_start_m, s_end)
     lin = m.linearised(v_kmh)
-    cp = _contact_params(m, v)
+    law = _contact_law(m, v)
     w0 = profile(np.array([s_start_m]))[0]
-    x0 = quasi_static_state(m, lin, w0[0], cp)
+    x0 = quasi_static_state(m, lin, w0[0], law)
 
     def rhs(t, x):
         w = profile(np.array([s_start_m + v * t]))[0]
-        g = nonlinear_forces(m, x[None, :], w, cp)[0]
+        g = nonlinear_forces(m, x[None, :], w, law)[0]
         return lin.A @ x + lin.B @ w[0] + lin.G @ g
 
     with threadpool_limits(limits=1, user_api="blas"):  # same conditions as simulate()
