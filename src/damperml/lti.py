@@ -220,7 +220,7 @@ def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
 
 
 def van_loan(A: np.ndarray, BQB: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact discretisation of ``x' = A x + w`` with white noise ``E[w(t) w(s)'] = BQB delta(t - s)``.
+    """Exact discretisation of ``x' = A x + w``, white noise ``E[w(t) w(s)'] = BQB delta(t - s)``.
 
     ``x_{k+1} = Phi x_k + w_k`` with ``Phi = e^{A dt}`` and ``E[w_k w_k'] = Qd =
     int_0^dt e^{A s} BQB e^{A' s} ds``. Van Loan (1978): ``expm([[-A, BQB], [0, A']] dt) =
