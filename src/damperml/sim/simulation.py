@@ -96,7 +96,10 @@ def _dependency_digest() -> str:
     """sha256 of the source of :data:`_KERNEL_DEPENDENCIES` (read, never written)."""
     h = hashlib.sha256()
     for module in _KERNEL_DEPENDENCIES:
-        h.update(Path(module.__file__).read_bytes())
+        try:
+            h.update(Path(module.__file__).read_bytes())
+        except OSError:  # not a plain file (a zipped install): the loader has the source
+            h.update(module.__spec__.loader.get_source(module.__name__).encode())
     return h.hexdigest()
 
 
