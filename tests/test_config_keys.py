@@ -21,6 +21,7 @@ from damperml.config_keys import GROUP_KEYS, check_groups, check_keys
 from damperml.diagnosis import rail_study
 from damperml.io import CONF_DIR, compose_config
 from damperml.schema import GROUPS, VEHICLE, ConfigError, validate
+from damperml.sim.vehicle import CoachModel
 
 
 def _plan(cfg):
@@ -199,10 +200,24 @@ def test_a_vehicle_without_a_key_the_code_reads_is_refused():
         CoachModel(params)
 
 
-def test_vehicle_sensors_is_an_open_node():
-    """vehicle.sensors is being redesigned (a sensor layout): any value passes the schema."""
-    cfg = compose_config("+vehicle.sensors.layout=[a, b]")
-    validate(cfg.vehicle, VEHICLE, "vehicle")
+@pytest.mark.parametrize("override, message", [
+    ("+vehicle.sensors.layout=[a, b]", "vehicle.sensors.layout = ['a', 'b']: must be a mapping"),
+    ("+vehicle.sensors.c={body:carbody,point_m:[0.0,0.0],axis:z}",
+     "vehicle.sensors.c.point_m = [0.0, 0.0]: must be a list of 3 values each a number [m]"),
+    ("+vehicle.sensors.c={body:carbody,point_m:[0.0,0.0,1.2],axis:v}",
+     "vehicle.sensors.c.axis = 'v': must be one of ['x', 'y', 'z']"),
+    ("+vehicle.sensors.c={body:carbody,point_m:[0.0,0.0,1.2]}",
+     "vehicle.sensors.c: missing key(s) ['axis']"),
+    ("+vehicle.sensors.c={body:carbody,point:[0.0,0.0,1.2],axis:z}",
+     "vehicle.sensors.c: unknown key(s) ['point']"),
+])
+def test_a_bad_sensor_is_refused_with_its_path(override, message):
+    """vehicle.sensors is the sensor layout: each entry checked like every other key."""
+    cfg = compose_config(override)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        validate(cfg.vehicle, VEHICLE, "vehicle")
+    with pytest.raises(ValueError, match=re.escape(message)):
+        CoachModel.from_config(cfg.vehicle)
 
 
 # -- constraints: one message format -------------------------------------------------------------

@@ -26,12 +26,12 @@ signal everywhere.
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from damperml.io import load_config_group
+from damperml.schema import SENSORS, validate
 
 __all__ = [
     "AXES",
@@ -40,7 +40,6 @@ __all__ = [
     "CARBODY_POINTS",
     "Sensor",
     "SensorLayout",
-    "SENSOR_KEYS",
     "channel_names",
     "study_layout",
     "CHANNELS",
@@ -84,10 +83,6 @@ N_CHANNELS: int = len(CHANNELS)
 AXES: tuple[str, ...] = ("x", "y", "z")
 """Measuring axes of a sensor: longitudinal, lateral, vertical (track-following frame)."""
 
-SENSOR_KEYS: tuple[str, ...] = ("body", "point_m", "axis", "x_from", "tags")
-"""Keys of one entry of ``vehicle.sensors``."""
-
-
 @dataclass(frozen=True)
 class Sensor:
     """One accelerometer: where it sits and what it measures.
@@ -121,23 +116,8 @@ class Sensor:
     tags: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        where = f"vehicle.sensors.{self.name}"
-        if not isinstance(self.name, str) or not self.name:
-            raise ValueError(f"vehicle.sensors: sensor name {self.name!r} is not a non-empty string")
-        if not isinstance(self.body, str) or not self.body:
-            raise ValueError(f"{where}.body = {self.body!r}; expected a body name")
-        try:
-            point = tuple(float(v) for v in self.point_m)
-        except (TypeError, ValueError):
-            raise ValueError(f"{where}.point_m = {self.point_m!r}; expected [dx, y, z] in m") from None
-        if len(point) != 3 or not all(math.isfinite(v) for v in point):
-            raise ValueError(f"{where}.point_m = {self.point_m!r}; expected 3 finite numbers "
-                             "[dx, y, z] in m")
-        if self.axis not in AXES:
-            raise ValueError(f"{where}.axis = {self.axis!r}; expected one of {AXES}")
-        if not isinstance(self.tags, Mapping):
-            raise ValueError(f"{where}.tags = {self.tags!r}; expected a mapping of tag to value")
-        object.__setattr__(self, "point_m", point)
+        # the values were checked at the boundary (SensorLayout.from_config): one form here
+        object.__setattr__(self, "point_m", tuple(float(v) for v in self.point_m))
         object.__setattr__(self, "x_from", str(self.x_from or self.body))
         object.__setattr__(self, "tags", {str(k): str(v) for k, v in self.tags.items()})
 
@@ -195,27 +175,14 @@ class SensorLayout(Sequence):
         Raises
         ------
         ValueError
-            Not a mapping, an unknown key (:data:`SENSOR_KEYS`) or a bad value; the message
-            names the sensor and the key.
+            (:class:`damperml.schema.ConfigError`) Not a mapping, an unknown or missing key or
+            a bad value (:data:`damperml.schema.SENSOR`); the message names the sensor and
+            the key.
         """
-        if not isinstance(cfg, Mapping):
-            raise ValueError(f"vehicle.sensors = {cfg!r}; expected a mapping of sensor name to "
-                             f"{{{', '.join(SENSOR_KEYS)}}}")
-        sensors = []
-        for name, spec in cfg.items():
-            if not isinstance(spec, Mapping):
-                raise ValueError(f"vehicle.sensors.{name} = {spec!r}; expected a mapping with "
-                                 f"keys {list(SENSOR_KEYS)}")
-            unknown = sorted(set(spec) - set(SENSOR_KEYS))
-            if unknown:
-                raise ValueError(f"vehicle.sensors.{name}: unknown key(s) {unknown}; known: "
-                                 f"{list(SENSOR_KEYS)}")
-            missing = [k for k in ("body", "point_m", "axis") if k not in spec]
-            if missing:
-                raise ValueError(f"vehicle.sensors.{name}: missing key(s) {missing}")
-            sensors.append(Sensor(str(name), spec["body"], spec["point_m"], spec["axis"],
-                                  spec.get("x_from") or "", spec.get("tags") or {}))
-        return cls(sensors)
+        validate(cfg, SENSORS, "vehicle.sensors")
+        return cls([Sensor(str(name), spec["body"], spec["point_m"], spec["axis"],
+                           spec.get("x_from") or "", spec.get("tags") or {})
+                    for name, spec in cfg.items()])
 
     @classmethod
     def from_meta(cls, entries: Sequence[Mapping]) -> SensorLayout:

@@ -546,6 +546,21 @@ CONTACT = Node({
 }, rules=[Requires("model", "profile", PROFILE_CONTACT_KEYS)])
 """``vehicle.contact``: the linear contact's parameters, and the profile contact's."""
 
+SENSOR = Node({
+    # a body name: the coach checks it against its bodies (carbody, bogie1, ... ws4)
+    "body": Key(str),
+    "point_m": Key(Array(Real, length=3), unit="m",
+                   hint=" ([dx forward of x_from's reference x, y left, z above rail])"),
+    "axis": Key(Options(str, ref="damperml.channels:AXES")),
+    "x_from": Key(str, optional=True),
+    "tags": Key(Entries(Key(str, Integral)), optional=True),
+})
+"""One accelerometer of ``vehicle.sensors`` (:class:`damperml.channels.Sensor`)."""
+
+SENSORS = Entries(SENSOR)
+"""``vehicle.sensors``: sensor name -> :data:`SENSOR`, in channel order
+(:meth:`damperml.channels.SensorLayout.from_config`)."""
+
 VEHICLE = Node({
     "name": Key(str),
     "geometry": Node(_keys(
@@ -574,8 +589,7 @@ VEHICLE = Node({
     }),
     "contact": CONTACT,
     "gravity_m_s2": _pos("m/s^2"),
-    # being redesigned as a sensor layout (issue 20): open until then
-    "sensors": ANY,
+    "sensors": SENSORS,
 })
 """The ``vehicle`` group: every key :class:`damperml.sim.vehicle.CoachModel` reads."""
 
