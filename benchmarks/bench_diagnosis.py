@@ -1,4 +1,4 @@
-"""Speed of the diagnosis protocol (issue 9, section 8): campaign, features, training.
+"""Speed of the diagnosis protocol: campaign, features, training.
 
 Measured in one run on this machine:
 

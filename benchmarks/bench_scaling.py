@@ -1,4 +1,4 @@
-"""How the pipeline scales with the campaign (issue 12, section 4): 1, 10 and 100 seeds.
+"""How the pipeline scales with the campaign: 1, 10 and 100 seeds.
 
 Each stage is the apps' own entry point (:func:`~damperml.apps.simulate.simulate_campaign`,
 :func:`~damperml.apps.features.build_features`, :func:`~damperml.apps.train.train`, what the

@@ -1,4 +1,4 @@
-"""Benchmark of the coach simulator (issue 3, section 6; issue 13, section 5).
+"""Benchmark of the coach simulator.
 
 Reports and writes to ``benchmarks/results/bench_simulation.json``, for both contact models side
 by side in one run (``vehicle=manchester_coach``: linear; ``manchester_coach_profile``: real
@@ -15,7 +15,7 @@ profiles), so the shared machine's load affects both alike:
   curve with flange contact and a faulty damper), with the accuracy of both against a tight
   Radau solution, so the comparison is at (at least) equal accuracy;
 * (linear contact) how the wall time grows with track length and with the number of runs per
-  batch, and what irregularities down to 1 m and 0.5 m wavelength cost (issue 9: more
+  batch, and what irregularities down to 1 m and 0.5 m wavelength cost (more
   harmonics, a finer input grid) against the study's 5 m.
 
 Usage: ``.venv/bin/python benchmarks/bench_simulation.py [--quick]``. The machine is shared
@@ -309,7 +309,7 @@ def main() -> dict:
     print(f"profile contact: +{extra:.2f} us CPU per run and step over the linear contact "
           f"({pro_d['cpu_us_per_member_step'] / lin_d['cpu_us_per_member_step']:.2f}x): at "
           f"least {100 * extra / pro_d['cpu_us_per_member_step']:.0f} % of its step is contact")
-    # the linear model's numbers also at the top level (as before issue 13)
+    # the linear model's numbers also at the top level
     out["default_dataset"] = out["linear"]["default_dataset"]
     out["speedup"] = out["linear"]["speedup"]
     model = load_vehicle(VEHICLES["linear"])

@@ -18,7 +18,7 @@ bank:
   _convert_: all
   decision: log_likelihood        # log_likelihood (highest) | nis (smallest normalised innovations)
   reference: null                 # hypothesis the nuisances are estimated under (null: the first, Sc1)
-  # What the bank cannot know, estimated per record (issue 14): each nuisance in this order by
+  # What the bank cannot know, estimated per record: each nuisance in this order by
   # maximum likelihood under `reference`: a hill climb over its candidates (from the factor
   # nearest 1, the middle payload), then (refine) the parabola's vertex through the best one
   # and its neighbours.

@@ -1,5 +1,5 @@
 # @package _global_
-# The diagnosis protocol (issue 9): excitation down to 1 m wavelength, speeds drawn from
+# The diagnosis protocol: excitation down to 1 m wavelength, speeds drawn from
 # 80-160 km/h, payload 0-4000 kg, sensor noise 0.05 m/s^2 (simulate=diagnosis, seeds 0-99);
 # transmissibility features (20 x 1 Hz bands x 42 columns) per 500 m window; train on seeds
 # 0-53 and 60-99, validate on seeds 54-59 over every section; test on the held-out campaign

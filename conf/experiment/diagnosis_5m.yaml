@@ -1,6 +1,6 @@
 # @package _global_
-# The diagnosis protocol on the study's own excitation (5-1000 m wavelengths; issue 9,
-# section 5): everything as experiment=diagnosis, other campaigns.
+# The diagnosis protocol on the study's own excitation (5-1000 m wavelengths):
+# everything as experiment=diagnosis, other campaigns.
 #   damperml-simulate experiment=diagnosis_5m
 #   damperml-simulate experiment=diagnosis_5m simulate=diagnosis_test simulate.campaign=diagnosis-5m-test
 #   damperml-features experiment=diagnosis_5m

@@ -1,5 +1,5 @@
 # @package _global_
-# A small diagnosis campaign for `make demo` (issue 9): the diagnosis protocol
+# A small diagnosis campaign for `make demo`: the diagnosis protocol
 # (experiment=diagnosis: 1 m excitation, noise, payload, transmissibility, recipe=learning) on
 # the first 4 km of the track, one drawn speed per seed; train seeds 0-2, validate 3-4, test on
 # the held-out campaign demo-diagnosis-test (seeds 100-101 at 120 km/h). Small and quick, not a

@@ -1,5 +1,5 @@
 # @package _global_
-# The diagnosis protocol on the fleet scenarios (issue 9, section 7): the 44 scenarios of
+# The diagnosis protocol on the fleet scenarios: the 44 scenarios of
 # scenarios=fleet (every damper alone at 75/50/10 % c_nom, both of each wheelset, multi-damper
 # cases), transmissibility features, the study's depths with recipe=learning, and a second
 # output that localises the degraded dampers (recipe.localisation_weight > 0: one sigmoid per

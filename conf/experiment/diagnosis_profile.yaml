@@ -1,5 +1,5 @@
 # @package _global_
-# The diagnosis protocol on the real-profile coach (issue 13, section 4: the classifier
+# The diagnosis protocol on the real-profile coach (the classifier
 # results where the contact changes them): everything as experiment=diagnosis, with
 # vehicle=manchester_coach_profile and other campaigns. Measured (docs/results.md 0.7) with 18
 # and 36 training seeds, against models trained on the same seeds of the linear coach:

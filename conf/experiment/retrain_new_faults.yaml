@@ -1,5 +1,5 @@
 # @package _global_
-# Retraining on new simulated data (issue 12, README "Retraining on new simulated data"): the
+# Retraining on new simulated data (README "Retraining on new simulated data"): the
 # diagnosis protocol (experiment=diagnosis: 1 m excitation, noise, payload, transmissibility
 # features, recipe=learning) on a NEW campaign: irregularity seeds 200-205 that no earlier
 # campaign used, fixed speeds 90 and 140 km/h (the diagnosis campaigns drew 80-160 km/h or ran

@@ -1,5 +1,5 @@
 # @package _global_
-# Hyper-parameter search (issue 12, section 4) with Hydra's Optuna sweeper over the model and
+# Hyper-parameter search with Hydra's Optuna sweeper over the model and
 # trainer groups of the diagnosis protocol (experiment=diagnosis). Each trial is one training
 # job, hence an MLflow child run of the sweep's parent run (damperml.tracking.MLflowSweepCallback);
 # the objective is what damperml-train returns, the final validation accuracy (the test subset

@@ -1,4 +1,4 @@
-# Extended protocol (issue 4): several 500 m windows per track section with 50 % overlap
+# Extended protocol: several 500 m windows per track section with 50 % overlap
 # (section 2, 280 m, stays one window) from the `extended` simulation campaign.
 defaults:
   - study

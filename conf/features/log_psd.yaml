@@ -1,4 +1,4 @@
-# Log-level PSD (issue 9): the study's Welch PSD of the 36 channels in 91 bins of 0.22 Hz, in
+# Log-level PSD: the study's Welch PSD of the 36 channels in 91 bins of 0.22 Hz, in
 # physical units, then log10 of each bin relative to the matrix maximum, floored at 1e-8
 # (-80 dB). Unlike the study's per-channel maximum it keeps the channels' relative levels
 # (left/right, leading/trailing, frame/axlebox), where a damper fault shows, and its values

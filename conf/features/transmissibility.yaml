@@ -1,4 +1,4 @@
-# Axlebox-to-frame transmissibility (issue 9, damperml.ml.transmissibility): per corner the H1
+# Axlebox-to-frame transmissibility (damperml.ml.transmissibility): per corner the H1
 # estimate |P_xy| / P_xx from axlebox_<w>_<d> to frame_<w>_<d> (d = z vertical, y lateral),
 # its coherence, and log10 ratios left/right per wheelset and leading/trailing bogie: 20 bands
 # of 1 Hz over 0-20 Hz x 42 columns (H_z_1L .. H_y_4R, coh_z_1L .. coh_y_4R, lr_z_ws1 ..

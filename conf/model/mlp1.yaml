@@ -5,7 +5,7 @@
 # (experiment=diagnosis: width 256, standardised inputs, dropout 0.2, AdamW).
 _target_: damperml.ml.models.TorchClassifier
 name: mlp1
-# > 0: a second output, one sigmoid per damper, that localises the degraded dampers (issue 9)
+# > 0: a second output, one sigmoid per damper, that localises the degraded dampers
 localisation_weight: ${recipe.localisation_weight}
 net:
   _target_: damperml.ml.models.MLP

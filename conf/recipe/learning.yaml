@@ -1,4 +1,4 @@
-# How model=mlp1|mlp2|mlp3 are built and trained so that they learn (issue 9, section 3): the
+# How model=mlp1|mlp2|mlp3 are built and trained so that they learn: the
 # study's depths with formula 16's taper (n/2 : n/8 : n/48) at width 256 (formula 16's 1638 was
 # no better on the diagnosis validation seeds, 89.7 % both, and 7x slower: docs/models.md),
 # inputs standardised with training-set statistics inside the network (so the logged model

@@ -1,4 +1,4 @@
-# damperml-robustness (src/damperml/apps/robustness.py, issue 9 section 7): how far a trained
+# damperml-robustness (src/damperml/apps/robustness.py): how far a trained
 # diagnosis model carries when one condition of its held-out test campaign changes at a time.
 # Every variant is the test campaign `base` plus its own overrides, simulated into its own
 # campaign (named by a hash of its overrides, so identical variants share their runs and a
@@ -45,7 +45,7 @@ axes:
   spectrum:
     - {value: german_high, overrides: []}
     - {value: german_low, overrides: [irregularity=german_low]}
-  # A fleet's coaches differ from the training coach (issue 9 section 7): A and B change the
+  # A fleet's coaches differ from the training coach: A and B change the
   # primary vertical stiffness, the secondary vertical damping and the carbody mass by +-10 %
   # against conf/vehicle/manchester_coach.yaml (1220 kN/m, 20 kNs/m, 32000 kg).
   coach:
@@ -54,7 +54,7 @@ axes:
                              vehicle.secondary.c_vertical_Ns_m=18.0e3, vehicle.mass.carbody_kg=35200.0]}
     - {value: B, overrides: [vehicle.primary.k_vertical_N_m=1098.0e3,
                              vehicle.secondary.c_vertical_Ns_m=22.0e3, vehicle.mass.carbody_kg=28800.0]}
-  # The wheel-rail contact (issue 13): the models were trained on the linear contact; the real
+  # The wheel-rail contact: the models were trained on the linear contact; the real
   # S1002/UIC60 profiles with Hertz patches and FASTSIM are the rails a fleet runs on (at the
   # reference 120 km/h, below the profile coach's nonlinear critical speed of 144.5 km/h).
   contact:

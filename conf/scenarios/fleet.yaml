@@ -1,4 +1,4 @@
-# The fleet set (issue 9, section 7): every primary vertical damper alone at 75 / 50 / 10 % c_nom,
+# The fleet set: every primary vertical damper alone at 75 / 50 / 10 % c_nom,
 # both dampers of each wheelset, and multi-damper cases, so a model learns the fault at every
 # corner, not only at wheelset 1 as in Tab. 5. Sc1-Sc8 are kept under their names so the study's
 # table can be scored on a model trained on this set. Categories follow the study's rule, read

@@ -1,4 +1,4 @@
-# A user-defined scenario set for retraining (issue 12, README "Retraining on new simulated
+# A user-defined scenario set for retraining (README "Retraining on new simulated
 # data"): the study's Sc1-Sc8 (Tab. 5) plus fault cases Tab. 5 does not have, written as a new
 # file of this group, no code. Categories follow the study's rule read off Tab. 6
 # (damperml.scenarios.study_category: per wheelset, both <= 10 % c_nom -> 3, one <= 10 % -> 2,

@@ -1,4 +1,4 @@
-# The diagnosis protocol's training and validation data (issue 9): the extended settings
+# The diagnosis protocol's training and validation data: the extended settings
 # (speeds drawn from 80-160 km/h, payload 0-4000 kg, sensor noise 0.05 m/s^2, excitation down to
 # 1 m wavelength) for 100 irregularity seeds. conf/split/diagnosis.yaml trains on seeds 0-53 and
 # 60-99 and validates on seeds 54-59 over every section (seeds 12-99 added to the first 12

@@ -1,4 +1,4 @@
-# The diagnosis protocol's held-out test data (issue 9): the settings of simulate=diagnosis on
+# The diagnosis protocol's held-out test data: the settings of simulate=diagnosis on
 # irregularity seeds 100-103, which no training or validation run uses, at two fixed speeds
 # inside the trained range (100 and 150 km/h). Its payload and noise draws are its own.
 defaults:

@@ -1,4 +1,4 @@
-# More varied data for the extended protocol (issue 4/5): several irregularity seeds, speeds
+# More varied data for the extended protocol: several irregularity seeds, speeds
 # drawn from 80-160 km/h, sensor noise and payload variation. Seeds >= 100 are held out for test
 # by conf/split/extended.yaml and never used in training.
 defaults:
@@ -16,7 +16,7 @@ speed_sampling: {range_kmh: [80.0, 160.0], per_seed: 2}
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 100, 101]
 sensor_noise: {std_ms2: 0.05}
 payload_variation: {max_kg: 4000.0}     # up to ~50 passengers
-# Excitation down to 1 m wavelength (issue 9): with the study's 5 m the rails excite the coach
+# Excitation down to 1 m wavelength: with the study's 5 m the rails excite the coach
 # only up to V / 5 m = 4.4-8.9 Hz over 80-160 km/h, below the bogie modes (7-12 Hz) where the
 # primary dampers act; 1 m reaches 22-44 Hz. The German spectrum carried down to 1 m, 261
 # harmonics (docs/track.md: the choice, and statistics per wavelength band).

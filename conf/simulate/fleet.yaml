@@ -1,4 +1,4 @@
-# The fleet campaign (issue 9, section 7): the diagnosis protocol's conditions (1 m excitation,
+# The fleet campaign: the diagnosis protocol's conditions (1 m excitation,
 # speeds drawn from 80-160 km/h, payload 0-4000 kg, sensor noise 0.05 m/s^2) for every scenario
 # of scenarios=fleet (44: each primary vertical damper alone at 75/50/10 % c_nom, both dampers
 # of each wheelset, multi-damper cases, Sc1-Sc8 among them), so a model sees the fault at every

@@ -1,4 +1,4 @@
-# The fleet campaign's held-out test data (issue 9, section 7): the settings of simulate=fleet on
+# The fleet campaign's held-out test data: the settings of simulate=fleet on
 # irregularity seed 100, which no training or validation run uses, at 120 km/h (44 runs).
 defaults:
   - fleet

@@ -8,7 +8,7 @@ seeds: [0]
 fs_hz: 200.0               # output sampling rate [Hz]
 substeps: 5                # integrator steps per output sample (docs/vehicle.md: accuracy)
 integrator: etd3_pec       # etd2 | etd3 | etd3_pec. etd3_pec at 5 substeps: more accurate than
-                           # etd2 at 8 (the scheme before issue 13) for 0.4x its contact
+                           # etd2 at 8 for 0.4x its contact
                            # evaluations (docs/vehicle.md, "Integrator")
 s_start_m: 0.0
 s_end_m: null              # null = whole track

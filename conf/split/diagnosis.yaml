@@ -1,4 +1,4 @@
-# The diagnosis protocol (issue 9, section 4): validation on held-out irregularity seeds over
+# The diagnosis protocol: validation on held-out irregularity seeds over
 # every section (the study's section 6 is straight track while its test section 5 is a curve,
 # so a section split validates on other track than it tests), test on the seeds of the held-out
 # campaign (simulate=diagnosis_test: seeds 100-103 at fixed speeds), which no choice sees:

@@ -1,4 +1,4 @@
-# The Manchester coach with the real-profile contact (issue 13): S1002 wheels on UIC60 rails
+# The Manchester coach with the real-profile contact: S1002 wheels on UIC60 rails
 # inclined 1:40 (conf/profiles/s1002_uic60.yaml), contact geometry from tables, Hertz per patch,
 # FASTSIM creep forces (tabulated, normalised), the flange force from the second contact patch
 # against a laterally elastic rail. Only what differs from manchester_coach is stated here;

@@ -1,4 +1,4 @@
-"""Unknown keys in the config groups: the check every app runs before any work (issue 10, 5).
+"""Unknown keys in the config groups: the check every app runs before any work.
 
 Hydra accepts ``+coach_observer.window=50`` or ``+simulate.sensor_nosie={std_ms2: 0.05}`` (its
 own error hint even suggests the ``+``) and the code then silently ignores the key. Every app

@@ -1,4 +1,4 @@
-"""The one home of config schemas: every group's keys, types and constraints (issue 20, 2).
+"""The one home of config schemas: every group's keys, types and constraints.
 
 Each config group the code reads has one schema here (:data:`GROUPS`), declared with three
 small types modelled on scikit-learn's ``sklearn.utils._param_validation``:

@@ -695,7 +695,7 @@ def location_truth(table: pd.DataFrame) -> np.ndarray:
 
 def score_localisation(table: pd.DataFrame, location_proba,
                        group_by: Sequence[str] = ("run_id",)) -> tuple[pd.DataFrame, dict]:
-    """Score a model's second output: which dampers it says are degraded (issue 9, section 7).
+    """Score a model's second output: which dampers it says are degraded.
 
     A window says damper d is degraded when its probability is above 0.5; a passage (all
     windows of ``group_by``) averages its windows' probabilities first, as the category does.

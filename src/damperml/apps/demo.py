@@ -9,7 +9,7 @@
    scored per scenario like Tab. 7-9, all logged to MLflow under one parent run, then each
    registered model evaluated on the dataset.
 6. The model-based alternative: the Kalman-filter bank on the same runs (section 5).
-7. A small diagnosis campaign (issue 9, ``experiment=diagnosis_demo``): 1 m excitation, noise
+7. A small diagnosis campaign (``experiment=diagnosis_demo``): 1 m excitation, noise
    and payload, transmissibility features, the three depths trained so that they learn, the
    best by validation registered as ``damperml-diagnosis@champion`` and evaluated on a
    held-out campaign (``metrics.json``).

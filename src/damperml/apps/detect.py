@@ -106,7 +106,7 @@ def detect(cfg: DictConfig) -> dict[str, Any]:
     if "coach_observer" not in cfg:
         raise ValueError("config has no coach_observer group: add `- coach_observer: default` "
                          "to conf/config.yaml's defaults or pass +coach_observer=default")
-    check_groups(cfg, APP_GROUPS["detect"])  # unknown keys (issue 10, 5)
+    check_groups(cfg, APP_GROUPS["detect"])  # unknown keys
     ocfg = cfg.coach_observer
     files = run_files(cfg)
     if ocfg.get("mlflow", {}).get("log", True):
@@ -127,7 +127,7 @@ def detect(cfg: DictConfig) -> dict[str, Any]:
         run_name=str(mlflow_cfg.get("run_name") or "coach_observer"), tags=tags,
     ) as run:
         if run is not None:
-            # what the bank estimated per record (issue 14): model error, payload, sensor noise
+            # what the bank estimated per record: model error, payload, sensor noise
             # n_test: assessments scored, as a training run's test subset size (its samples)
             run.log_metrics({"n_runs": float(len(files)), "n_test": float(len(table)),
                              "mean_noise_scale": float(np.mean(table["noise_scale"])),
@@ -145,7 +145,7 @@ def detect(cfg: DictConfig) -> dict[str, Any]:
             output_dir=ocfg.get("output_dir"),
             tables={"assessments": table},
         )
-        # where (issue 9, 7): the posterior mass of the hypotheses in which each damper is
+        # where: the posterior mass of the hypotheses in which each damper is
         # degraded, scored like a classifier's second output
         localisation = tracking.publish_localisation(
             table, table[[f"location_{d}" for d in DAMPERS]].to_numpy(), cfg.scoring, run=run,

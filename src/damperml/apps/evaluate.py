@@ -276,7 +276,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         features config that differs from the model's; missing dataset version or run
         files; shape mismatch; unreachable store.
     """
-    check_groups(cfg, APP_GROUPS["evaluate"])  # unknown keys (issue 10, 5)
+    check_groups(cfg, APP_GROUPS["evaluate"])  # unknown keys
     ecfg = cfg.evaluate
     subset = str(ecfg.get("subset", "all"))
     if subset not in SUBSETS:
@@ -333,7 +333,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         )
         files = list(published.files)
         headline = report.headline_metrics()
-        # a model with a second output (issue 9, 7) also says which dampers are degraded
+        # a model with a second output also says which dampers are degraded
         location = model.predict_location(target)
         if location is not None:
             headline.update(tracking.publish_localisation(

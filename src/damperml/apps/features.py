@@ -233,7 +233,7 @@ def build_features(cfg: DictConfig) -> Path:
     FileExistsError
         The version exists with different content.
     """
-    check_groups(cfg, APP_GROUPS["features"])  # unknown keys (issue 10, 5)
+    check_groups(cfg, APP_GROUPS["features"])  # unknown keys
     features = OmegaConf.to_container(cfg.features, resolve=True)
     campaigns = campaign_names(features["campaign"])
     features_dir = Path(cfg.paths.features_dir)

@@ -102,7 +102,7 @@ def prepare(cfg: DictConfig) -> dict[str, Any]:
     TrackingUnavailableError, FileNotFoundError, ValueError
         Unreachable store, missing dataset version, bad split, model or bin count.
     """
-    check_groups(cfg, APP_GROUPS["train"])  # unknown keys (issue 10, 5)
+    check_groups(cfg, APP_GROUPS["train"])  # unknown keys
     settings = models.FitSettings.from_config(cfg.trainer, seed=int(cfg.seed))
     models.resolve_device(settings.device)
     uri = tracking.tracking_uri(cfg)
@@ -180,7 +180,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             prefix="test_",
             history=model.history,
         )
-        # a model with a second output also says which dampers are degraded (issue 9, 7)
+        # a model with a second output also says which dampers are degraded
         predict_location = getattr(model, "predict_location", lambda ds: None)
         localisation = {}
         for name, ds in (("val", val_ds), ("test", test_ds)):

@@ -9,7 +9,7 @@ hypothesis (a :class:`~damperml.scenarios.Scenario`) on the model of
 log-likelihood of the record, and the hypothesis with the highest one wins
 (:class:`KalmanFilterBank`); its condition category (Tab. 6) is the assessment.
 
-What the bank cannot know it estimates from each record (issue 14, ``docs/coach_observer.md``):
+What the bank cannot know it estimates from each record (``docs/coach_observer.md``):
 the sensor noise of every channel from the PSD floor above the excitation band
 (:func:`estimate_sensor_noise`), and the nuisance parameters - the model-error level, the
 payload and any vehicle parameter given a range - by maximum likelihood under the reference
@@ -489,7 +489,7 @@ class Assessment:
         """Posterior probability that each damper is degraded, shape (8,), DAMPERS order.
 
         The posterior mass of every hypothesis in which that damper is below c_nom
-        (issue 9, section 7: the bank's localisation; with the study's eight hypotheses it
+        (the bank's localisation; with the study's eight hypotheses it
         can only say "wheelset 1" or "all", with scenarios=fleet every corner).
         """
         post = self.posterior()

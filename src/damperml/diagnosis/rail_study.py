@@ -513,7 +513,7 @@ def run_from_config(cfg: Mapping, gain_kind: str | None = None, shape: str | Non
     run : ObserverRun
     events : list of DetectionEvent
     """
-    check_keys(cfg, GROUP_KEYS["observer"], "observer")  # unknown keys (issue 10, 5)
+    check_keys(cfg, GROUP_KEYS["observer"], "observer")  # unknown keys
     if gain_kind is not None:
         cfg = {**cfg, "gain": {**cfg["gain"], "kind": gain_kind}}
     observer = observer_from_config(cfg)

@@ -517,7 +517,7 @@ class TorchClassifier:
         The training loss (also the validation loss that early stopping monitors); default
         the study's plain cross-entropy (formula 19).
     localisation_weight : float
-        > 0 gives the network a second output (issue 9, section 7): one logit per damper
+        > 0 gives the network a second output: one logit per damper
         (:data:`damperml.scenarios.DAMPERS`), trained with binary cross-entropy against
         "this damper is below c_nom" (:func:`damperml.scoring.location_truth`) and added to
         the loss with this weight [-]; :meth:`predict_location` reads it. 0 (default): the
@@ -1063,7 +1063,7 @@ class LoadedModel:
         from damperml.ml import served
 
         if (info.metadata or {}).get("damperml.contract") == served.CONTRACT:
-            self.flavor = "served"  # every family since issue 10: load what is served
+            self.flavor = "served"  # every family logs what is served: load that
         if self.flavor is None:
             raise ValueError(
                 f"model_uri = {model_uri!r} has flavours {sorted(info.flavors)}; "

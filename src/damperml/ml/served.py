@@ -1,4 +1,4 @@
-"""What a logged damperml classifier serves: one contract for every model family (issue 10, 7).
+"""What a logged damperml classifier serves: one contract for every model family.
 
 ``mlflow.pyfunc.load_model(uri).predict(x)`` on any model that ``damperml-train`` logs
 (:meth:`damperml.ml.models.TorchClassifier.log_model`,

@@ -127,7 +127,7 @@ def publish_report(
 def publish_localisation(table: pd.DataFrame, location_proba, scoring_cfg: Mapping | None = None,
                          *, run: MLflowRun | None = None, prefix: str = "",
                          output_dir: str | os.PathLike | None = None) -> tuple[pd.DataFrame, dict]:
-    """Score which dampers are degraded (issue 9, section 7) and log it like a report.
+    """Score which dampers are degraded and log it like a report.
 
     One place for every family: a classifier's second output (``damperml-train``,
     ``damperml-evaluate``) and the Kalman-filter bank's posterior (``damperml-detect``).

@@ -211,7 +211,7 @@ class MLflowRun:
         """Write buffered metrics, in batches of at most :data:`METRICS_PER_BATCH`.
 
         A metric leaves the buffer only after the write that holds it returned, so an error
-        or an interrupt (SIGTERM landing inside the write, issue 10) leaves it buffered for
+        or an interrupt (SIGTERM landing inside the write) leaves it buffered for
         the next flush, the one at the run's end included. Writing a metric twice (the write
         committed, then the interrupt came) is harmless: the store keeps one row per key,
         step, timestamp and value.
