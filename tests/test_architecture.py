@@ -152,3 +152,50 @@ def test_tracking_is_a_package_whose_modules_stay_short():
     assert len(lengths) > 1, "damperml.tracking holds no module besides __init__.py"
     long = {name: n for name, n in lengths.items() if n >= MAX_MODULE_LINES}
     assert not long, f"modules of damperml.tracking over {MAX_MODULE_LINES - 1} lines: {long}"
+
+
+LONG_MODULE_REASON = "Longer than 1000 lines:"
+"""What the docstring of a module over :data:`MAX_MODULE_LINES` lines says, followed by why."""
+
+
+def test_no_module_is_long_without_a_reason_in_its_docstring():
+    """One concept per module: a module over 1000 lines says in its docstring why it stays one."""
+    bad = []
+    for m, p in MODULES.items():
+        n = len(p.read_text().splitlines())
+        doc = ast.get_docstring(ast.parse(p.read_text())) or ""
+        if n >= MAX_MODULE_LINES and LONG_MODULE_REASON not in doc:
+            bad.append(f"{p.relative_to(PKG_DIR)} ({n} lines)")
+    assert not bad, (f"modules of {MAX_MODULE_LINES} lines or more without "
+                     f"{LONG_MODULE_REASON!r} and a reason in their docstring: {bad}")
+
+
+def test_the_matrix_exponential_discretisations_are_defined_once_in_lti():
+    """ZOH, Van Loan and the hold integrals are damperml.lti's; no other module takes an
+    ``expm`` of a block matrix of its own (the sim and diagnosis layers call lti)."""
+    users = []
+    for m, p in MODULES.items():
+        tree = ast.parse(p.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "expm":
+                users.append(m)
+    assert set(users) == {"damperml.lti"}, f"expm called outside damperml.lti: {sorted(set(users) - {'damperml.lti'})}"
+    import damperml.lti as lti
+
+    assert {"zoh", "van_loan", "hold_integrals"} <= set(lti.__all__)
+
+
+def test_importing_the_package_has_no_side_effect_on_disk(tmp_path):
+    """Importing every module writes and deletes nothing in the source tree (numba's cache is
+    keyed, not pruned at import)."""
+    import subprocess
+    import sys
+
+    before = {p: p.stat().st_mtime_ns for p in PKG_DIR.rglob("*") if p.is_file()
+              and "__pycache__" not in p.parts}
+    code = "import importlib, pkgutil, damperml\n" + "".join(
+        f"importlib.import_module({m!r})\n" for m in sorted(MODULES) if not m.startswith("damperml.apps"))
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=tmp_path, timeout=300)
+    after = {p: p.stat().st_mtime_ns for p in PKG_DIR.rglob("*") if p.is_file()
+             and "__pycache__" not in p.parts}
+    assert after == before

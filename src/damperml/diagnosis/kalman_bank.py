@@ -22,6 +22,10 @@ Its settings are the ``bank`` node of ``conf/coach_observer/default.yaml``; the 
 from it with ``hydra.utils.instantiate(cfg.coach_observer.bank, coach, scenarios)``. The coach
 and the scenarios are runtime objects, passed positionally: Hydra passes positional arguments
 through unchanged, whereas it turns dataclass keyword arguments (a Scenario) into dicts.
+
+Longer than 1000 lines: one concept, the bank. Its filter, the nuisance estimation per record,
+the decision over hypotheses and the assessment of run files share the bank's private filter
+cache and record context; apart, each would have to expose them.
 """
 
 from __future__ import annotations

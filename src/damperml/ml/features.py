@@ -48,6 +48,11 @@ Choices made here (the paper gives no Welch settings; see docs/features.md):
 * **Normalisation** ``per_channel_max`` (the study's): every channel's binned PSD is divided
   by its maximum, so every PSD maximum is 1 whatever the track quality or payload.
   Alternatives: ``matrix_max``, ``log10_standardised``, ``none``.
+
+Longer than 1000 lines: one concept, a run's features. The configuration of every feature kind,
+the binned PSD, the analysis windows and :func:`build_dataset` are read together by anyone who
+adds a kind (README, "How to extend"); the spectra are :mod:`damperml.ml.spectral`'s and the
+transmissibility :mod:`damperml.ml.transmissibility`'s.
 """
 
 from __future__ import annotations

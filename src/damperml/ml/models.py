@@ -21,6 +21,11 @@ no model config repeats); this module holds no registry of model names.
 All models take samples shaped like a :class:`damperml.ml.datasets.FeatureDataset` (``X`` of shape
 ``(N, n_bins, n_columns)``, float32: the 91 x 36 PSD, the 20 x 42 transmissibility...) and
 return probabilities of shape ``(N, 5)``.
+
+Longer than 1000 lines: one concept, the classifiers behind one interface. The torch networks,
+the trainer, the scikit-learn wrapper and the loaded (served) model share the fit settings, the
+input standardisation and the contract of :mod:`damperml.ml.served`; each family is a class of
+its own.
 """
 
 from __future__ import annotations

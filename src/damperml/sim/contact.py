@@ -28,6 +28,11 @@ precomputed map (:func:`rail_deflection_map`), both patches of the S1002/UIC60 c
 load shared between them by their Hertz approach, and each patch's creep forces from FASTSIM
 tabulated over normalised creepages (:func:`normalised_creep_table`), spin included
 (:func:`profile_wheelset_contact`; docs/vehicle.md, "Contact from real profiles").
+
+Longer than 1000 lines: one concept, the wheel-rail contact forces the simulator evaluates. The
+linear and the real-profile law are compiled into the same step loop and share its kernel-facing
+functions (the contact laws as values, creep saturation, the flange); the profile geometry,
+Hertz and FASTSIM live in their own modules.
 """
 
 from __future__ import annotations

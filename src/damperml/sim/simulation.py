@@ -23,6 +23,11 @@ sensor point in the track-following frame of the sensor's body: vertical without
 lateral = point acceleration relative to that frame + the non-compensated acceleration
 ``V^2 kappa - g cant/(2 b0)`` at the body (so a carbody on a steady curve reads the cant
 deficiency, positive towards the left). Axlebox vertical = rail motion ``V^2 d2z/ds2``.
+
+Longer than 1000 lines: one concept, the time integration of a batch. The compiled step loop of
+the three schemes, the batch's stacked matrices, the post-processing of its outputs and the
+``solve_ivp`` reference share private kernel structures (the NamedTuples the loop takes) that a
+split would have to make public.
 """
 
 from __future__ import annotations
