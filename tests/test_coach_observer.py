@@ -508,7 +508,7 @@ def test_detect_app_scores_and_logs_like_a_classifier(tmp_path, simulated, sqlit
     assert sorted(table["scenario"]) == ["Sc1", "Sc4"] and set(table["section"]) == {5}
     by = table.set_index("scenario")
     assert by.loc["Sc4", "predicted"] == 2 and by.loc["Sc1", "predicted"] == 0
-    assert out["report"].metrics["scenario_accuracy"] == 1.0
+    assert out["report"].metrics["cell_accuracy"] == 1.0
     assert (tmp_path / "out" / "coach_observer_table.md").is_file()
     run = MlflowClient(uri).get_run(out["run_id"])
     assert run.data.tags["damperml.kind"] == "model_based"

@@ -132,7 +132,7 @@ def test_paper_run_logs_everything(project, paper_run):
         assert key in m
     assert m["n_train"] == 80 and m["n_val"] == 20 and m["n_test"] == 20
     assert m["test_n_match"] + m["test_n_overest"] + m["test_n_underest"] == 20
-    assert m["test_accuracy"] == pytest.approx(paper_run["test"].metrics["accuracy"])
+    assert m["test_accuracy"] == pytest.approx(paper_run["test"].metrics["window_accuracy"])
     for key in ("train_loss", "train_accuracy", "val_loss", "val_accuracy"):
         assert [h.step for h in client.get_metric_history(run.info.run_id, key)] == [1, 2, 3]
     files = {f.path for f in client.list_artifacts(run.info.run_id, "scoring")}
@@ -179,7 +179,7 @@ def test_evaluate_registered_and_run_model_reproduces_test(project, paper_run, t
         ].markdown()
     runs = [r for r in all_runs(project["uri"]) if r.data.tags.get("damperml.kind") == "evaluation"]
     assert len(runs) == 2 and all(r.info.status == "FINISHED" for r in runs)
-    assert runs[0].data.metrics["eval_accuracy"] == pytest.approx(test_metrics["accuracy"])
+    assert runs[0].data.metrics["eval_accuracy"] == pytest.approx(test_metrics["window_accuracy"])
     with pytest.raises(ValueError, match="model_uri"):
         evaluate_app.evaluate(cfg_for(project["root"], "features.version=tiny"))
 
@@ -289,7 +289,7 @@ def test_extended_smoke_train(project):
     result = train_app.train(cfg)
     assert set(result["test"].scenarios["scenario"]) == {"Sc1", "Sc3", "Sc4", "Sc7", "Sc8"}
     # test = section 5 of the held-out seed 100 only: 5 categories x 2 speeds
-    assert result["test"].metrics["n_samples"] == 10
+    assert result["test"].metrics["n_windows"] == 10
     assert set(result["test"].passages["run_id"].str.endswith("-s1")) == {True}
     from mlflow.tracking import MlflowClient
 
@@ -305,7 +305,7 @@ def test_extended_band_trains_any_model_on_ten_bins(project, model):
                   "features.version=tiny-band", "tracking.log_model=false", "trainer=smoke")
     result = train_app.train(cfg)
     assert tuple(result["model"].input_shape) == (10, 36)
-    assert result["test"].metrics["n_samples"] == 10  # section 5 of held-out seed 100
+    assert result["test"].metrics["n_windows"] == 10  # section 5 of held-out seed 100
 
 
 def test_model_shape_follows_the_dataset(project):
