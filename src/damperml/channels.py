@@ -169,7 +169,7 @@ class SensorLayout(Sequence):
             seen.add(n)
 
     @classmethod
-    def from_config(cls, cfg: Mapping[str, Mapping]) -> SensorLayout:
+    def from_config(cls, cfg: Mapping[str, Mapping], *, checked: bool = False) -> SensorLayout:
         """Build from ``vehicle.sensors``: ``{name: {body, point_m, axis, x_from, tags}}``.
 
         Raises
@@ -179,7 +179,8 @@ class SensorLayout(Sequence):
             a bad value (:data:`damperml.schema.SENSOR`); the message names the sensor and
             the key.
         """
-        validate(cfg, SENSORS, "vehicle.sensors")
+        if not checked:  # checked already: a vehicle node the coach validated whole
+            validate(cfg, SENSORS, "vehicle.sensors")
         return cls([Sensor(str(name), spec["body"], spec["point_m"], spec["axis"],
                            spec.get("x_from") or "", spec.get("tags") or {})
                     for name, spec in cfg.items()])

@@ -332,7 +332,7 @@ def check_below_critical_speed(cfg: DictConfig, batches: list[list[RunSpec]]) ->
     ValueError
         Naming the runs, their speeds and critical speeds [km/h].
     """
-    vehicle = OmegaConf.to_container(cfg.vehicle, resolve=True)
+    vehicle = CoachModel(OmegaConf.to_container(cfg.vehicle, resolve=True)).params  # checked once
     bad = []
     for batch in batches:
         for spec in batch:
@@ -341,7 +341,8 @@ def check_below_critical_speed(cfg: DictConfig, batches: list[list[RunSpec]]) ->
                 mass = dict(vehicle["mass"])
                 mass["carbody_kg"] = float(mass["carbody_kg"]) + spec.payload_kg
                 params = {**vehicle, "mass": mass}
-            vc = critical_speed_kmh(CoachModel(params, spec.scenario.component_faults()))
+            vc = critical_speed_kmh(CoachModel(params, spec.scenario.component_faults(),
+                                               checked=True))
             if spec.speed_kmh >= vc:
                 bad.append(f"{spec.run_id} ({spec.speed_kmh:g} >= {vc:.1f} km/h)")
     if bad:

@@ -963,7 +963,7 @@ class KalmanFilterBank:
                 for part in path:
                     node = node[part]
                 node[leaf] = float(node[leaf]) * factor
-            self._coaches[key] = CoachModel(params)
+            self._coaches[key] = CoachModel(params, checked=True)  # positive factors of checked values
         return self._coaches[key]
 
     def _discretised_model(self, hypothesis: Scenario, speed_kmh: float, fs_hz: float,

@@ -592,7 +592,10 @@ def _nl_eval(law, x, b, k, fin, maps, g, det, rows, normal):  # pragma: no cover
     raise NotImplementedError("_nl_eval is compiled into the step loop only")
 
 
-@overload(_nl_eval, inline="always")
+# called, not inlined: inlining the profile contact at every call site of the step loop took
+# numba 77 s to compile (13 s linear) against 15.5 s (8.9 s) called, for the same run time
+# (1000 m, 4 members: 0.88 s profile, 0.45-0.49 s linear either way) and the same results
+@overload(_nl_eval)
 def _nl_eval_of_law(law, x, b, k, fin, maps, g, det, rows, normal):
     cls = getattr(law, "instance_class", None)
     if cls is LinearContactLaw:
@@ -917,7 +920,7 @@ def _batch_models(model: CoachModel, fractions: Sequence[ComponentFaults], paylo
         mass = dict(params["mass"])
         mass["carbody_kg"] = float(mass["carbody_kg"]) + float(payload_kg)
         params = {**params, "mass": mass}
-    models = [CoachModel(params, f) for f in fractions]
+    models = [CoachModel(params, f, checked=True) for f in fractions]  # model's own, + payload
     for name, m in zip(names, models):
         vc = critical_speed_kmh(m)
         if speed_kmh >= vc:

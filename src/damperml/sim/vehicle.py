@@ -216,6 +216,9 @@ class CoachModel:
         (:class:`damperml.scenarios.ComponentFaults`: component names, or corners for the
         primary vertical dampers; 8 floats are the eight primary vertical dampers); None: all
         nominal.
+    checked : bool
+        ``params`` are a checked coach's (``CoachModel.params``, or those with a payload
+        added): not validated again.
 
     Attributes
     ----------
@@ -239,9 +242,11 @@ class CoachModel:
     dof_names = DOF_NAMES
     input_names = INPUT_NAMES
 
-    def __init__(self, params: Mapping, faults: Any = None) -> None:
+    def __init__(self, params: Mapping, faults: Any = None, *, checked: bool = False) -> None:
         self.params = to_plain(params)
-        p = validate(self.params, VEHICLE, "vehicle")  # every key read below (damperml.schema)
+        # every key read below (damperml.schema), once: a coach derived from a checked one
+        # (another fault, a payload) says so
+        p = self.params if checked else validate(self.params, VEHICLE, "vehicle")
         self.faults = ComponentFaults(faults)
         self.damper_fractions = np.array(self.faults.damper_fractions)
         self.g = float(p["gravity_m_s2"])
@@ -441,7 +446,7 @@ class CoachModel:
 
     def _sensor_layout(self) -> SensorLayout:
         """``vehicle.sensors`` as a :class:`~damperml.channels.SensorLayout`, its bodies checked."""
-        layout = SensorLayout.from_config(self.params["sensors"])
+        layout = SensorLayout.from_config(self.params["sensors"], checked=True)  # with vehicle
         for sensor in layout:
             for key, body in (("body", sensor.body), ("x_from", sensor.x_from)):
                 if body not in BODIES:
@@ -517,12 +522,12 @@ class CoachModel:
         -------
         CoachModel
         """
-        return CoachModel(self.params, faults)
+        return CoachModel(self.params, faults, checked=True)
 
     def with_damper_fractions(self, damper_fractions: Any) -> CoachModel:
         """The same coach with the eight primary vertical dampers at fractions of c_nom
         (the study's view of :meth:`with_faults`)."""
-        return CoachModel(self.params, damper_fractions)
+        return CoachModel(self.params, damper_fractions, checked=True)
 
     @classmethod
     def from_config(cls, cfg: Mapping, faults: Any = None) -> CoachModel:
