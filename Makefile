@@ -23,8 +23,9 @@ $(STAMP): pyproject.toml
 demo: install
 	$(VENV)/bin/damperml-demo
 
+# The suite on every core (pytest-xdist): each test runs in one worker process, as alone.
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
 
 # JupyterLab on notebooks/ (the optional extra `notebooks`, installed into .venv once; in a
 # container running as root JupyterLab wants --allow-root).
