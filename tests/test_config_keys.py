@@ -117,7 +117,8 @@ def test_check_keys_descends_only_into_mappings():
 @pytest.mark.parametrize("override, message", [
     # Hydra reads an unbraced 1L:abc as the string "1L:abc"; braced, as {1L: "abc"}
     ("scenarios.Sc2.faults=1L:abc", "scenarios.Sc2.faults = '1L:abc': must be a mapping or null "
-                                    "of damper to fraction of c_nom, e.g. faults={1L: 0.1}"),
+                                    "of suspension component (or corner: its primary "
+                                    "damper) to fraction of nominal, e.g. faults={1L: 0.1}"),
     ("scenarios.Sc2.faults={1L:abc}",
      "scenario 'Sc2': damping fraction of 1L = 'abc' is not a number"),
     ("scenarios.Sc2=1L:abc", "scenario 'Sc2' = '1L:abc' is not a mapping"),

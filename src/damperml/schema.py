@@ -679,13 +679,14 @@ SPLIT = Entries(SPLIT_SUBSET)
 """The ``split`` group: subset name -> :data:`SPLIT_SUBSET`."""
 
 SCENARIO = Node({
-    "faults": Key(Entries(ANY), nullable=True, optional=True,  # damper -> fraction of c_nom
-                  hint=" of damper to fraction of c_nom, e.g. faults={1L: 0.1}"),
+    "faults": Key(Entries(ANY), nullable=True, optional=True,  # component (or corner) -> fraction
+                  hint=" of suspension component (or corner: its primary damper) to "
+                       "fraction of nominal, e.g. faults={1L: 0.1}"),
     "category": Key(Integral, optional=True),
     "description": Key(str, optional=True),
 })
 """One entry of the ``scenarios`` group (:func:`damperml.scenarios.scenarios_from_config`
-checks the dampers, fractions and category range)."""
+checks the component names, fractions and category range)."""
 
 SCENARIOS = Entries(SCENARIO)
 """The ``scenarios`` group: free scenario names -> :data:`SCENARIO`."""
