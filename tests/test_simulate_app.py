@@ -249,6 +249,18 @@ def test_changed_inputs_are_an_error_unless_overwrite(tmp_path):
                                r"not above the feature band's top 20.02 Hz")),
         ("simulate.integrator=rk4",
          r"simulate.integrator = 'rk4'; expected one of \('etd2', 'etd3', 'etd3_pec'\)"),
+        # values only a worker reads: refused in the plan, before any run is simulated
+        ("simulate.sensor_noise={std_ms2: -0.05}",
+         r"simulate.sensor_noise.std_ms2 = -0.05: must be >= 0 \[m/s\^2\]"),
+        ("simulate.sensor_noise={std_ms2: nan}", r"simulate.sensor_noise.std_ms2 = nan: must be"),
+        ("simulate.s_end_m=150", r"simulate.s_end_m = 150: must be > simulate.s_start_m = 200"),
+        ("simulate.s_start_m=-5", r"simulate.s_start_m = -5: must be >= 0 \[m\]"),
+        ("simulate.substeps=0", r"simulate.substeps = 0: must be an integer >= 1"),
+        ("simulate.n_jobs=0", r"simulate.n_jobs = 0: must be an integer >= 1"),
+        ("simulate.n_jobs=-1", r"simulate.n_jobs = -1: must be an integer >= 1"),
+        # a campaign is a name: it cannot leave data/raw
+        ("simulate.campaign=../../outside", r"simulate.campaign = '../../outside': must be a name"),
+        ("simulate.campaign=/tmp/elsewhere", r"simulate.campaign = '/tmp/elsewhere': must be a name"),
     ],
 )
 def test_bad_config_names_the_parameter(tmp_path, override, message):

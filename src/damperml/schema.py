@@ -52,6 +52,7 @@ __all__ = [
     "SPLIT_SUBSET",
     "VEHICLE",
     "Array",
+    "DirectoryName",
     "ConfigError",
     "Entries",
     "Interval",
@@ -124,6 +125,24 @@ class Interval:
             return f"{what}{'<=' if hi_in else '<'} {self.right:g}"
         return (f"{what}in {'[' if lo_in else '('}{self.left:g}, {self.right:g}"
                 f"{']' if hi_in else ')'}")
+
+
+class DirectoryName:
+    """A name that stays inside its folder: letters, digits, ``.``, ``_``, ``-``, not starting
+    with ``.`` (a campaign, a dataset version).
+
+    Examples
+    --------
+    >>> DirectoryName().is_satisfied_by("diagnosis-test"), DirectoryName().is_satisfied_by("../x")
+    (True, False)
+    """
+
+    def is_satisfied_by(self, value: Any) -> bool:
+        return (isinstance(value, str) and bool(value) and value[0] != "."
+                and all(c.isalnum() or c in "._-" for c in value))
+
+    def __str__(self) -> str:
+        return "a name of letters, digits, '.', '_' and '-' (not a path, no leading '.')"
 
 
 class Options:
@@ -737,17 +756,25 @@ def _sub(*names: str) -> Node:
     return Node({n: ANY for n in names}, nullable=True)
 
 
-SIMULATE = _open(
-    "campaign", "scenarios", "speeds_kmh", "seeds", "fs_hz", "substeps", "integrator",
-    "s_start_m", "s_end_m", "payload_kg", "n_jobs", "overwrite", "contact_outputs",
-    speed_sampling=_sub("range_kmh", "per_seed"),
-    sensor_noise=_sub("std_ms2"),
-    payload_variation=_sub("max_kg"),
+SIMULATE = Node({
+    # checked in the plan, before any work: a value only a worker reads would fail there,
+    # after the campaign had run (the lists, speeds and fs_hz are plan_runs' own checks)
+    **{n: ANY for n in ("scenarios", "speeds_kmh", "seeds", "fs_hz", "integrator",
+                        "payload_kg", "contact_outputs")},
+    "campaign": Key(DirectoryName()),
+    "substeps": Key(_COUNT),
+    "s_start_m": _nonneg("m"),
+    "s_end_m": Key(_POS, unit="m", nullable=True),
+    "n_jobs": Key(_COUNT, hint=" (worker processes)"),
+    "overwrite": Key(bool),
+    "speed_sampling": _sub("range_kmh", "per_seed"),
+    "sensor_noise": Node({"std_ms2": _nonneg("m/s^2")}, nullable=True),
+    "payload_variation": _sub("max_kg"),
     # null leaves the irregularity group's value (apps.simulate.campaign_irregularity)
-    irregularity=Node({k: _with(v, optional=True, nullable=True)
-                       for k, v in IRREGULARITY_SYNTHESIS.items()},
-                      hints=_N_HARMONICS_HINT, nullable=True),
-)
+    "irregularity": Node({k: _with(v, optional=True, nullable=True)
+                          for k, v in IRREGULARITY_SYNTHESIS.items()},
+                         hints=_N_HARMONICS_HINT, nullable=True),
+})
 """The ``simulate`` group (``conf/simulate/*.yaml``; :mod:`damperml.apps.simulate`)."""
 
 GROUPS: dict[str, Node | Entries] = {

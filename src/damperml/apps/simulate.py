@@ -216,6 +216,9 @@ def plan_runs(cfg: DictConfig) -> list[list[RunSpec]]:
     seeds = [int(s) for s in sim.seeds]
     if not seeds:
         raise ValueError("simulate.seeds is empty")
+    if sim.s_end_m is not None and not float(sim.s_end_m) > float(sim.s_start_m):
+        raise ValueError(f"simulate.s_end_m = {sim.s_end_m!r}: must be > simulate.s_start_m = "
+                         f"{sim.s_start_m!r} [m] (null: the whole track)")
     check_nyquist(cfg)
     irregularity = campaign_irregularity(cfg)
     common = {
