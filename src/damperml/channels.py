@@ -40,6 +40,7 @@ __all__ = [
     "CARBODY_POINTS",
     "Sensor",
     "SensorLayout",
+    "channel_difference",
     "channel_names",
     "study_layout",
     "CHANNELS",
@@ -186,10 +187,11 @@ class SensorLayout(Sequence):
                     for name, spec in cfg.items()])
 
     @classmethod
-    def from_meta(cls, entries: Sequence[Mapping]) -> SensorLayout:
-        """Read back :meth:`to_meta` (a run file's ``sensors``)."""
+    def from_meta(cls, entries: Sequence[Mapping], *, checked: bool = False) -> SensorLayout:
+        """Read back :meth:`to_meta` (a run file's ``sensors``; ``checked`` as
+        :meth:`from_config`)."""
         return cls.from_config({e["name"]: {k: v for k, v in e.items() if k != "name"}
-                                for e in entries})
+                                for e in entries}, checked=checked)
 
     def to_meta(self) -> list[dict[str, Any]]:
         """The layout as JSON-ready data: one ``{name, body, point_m, axis, x_from, tags}``
@@ -242,6 +244,21 @@ class SensorLayout(Sequence):
             raise ValueError(f"sensor layout: {len(found)} sensors match {what} "
                              f"({[self.names[i] for i in found]}); expected exactly one")
         return found[0]
+
+
+def channel_difference(channels: Sequence[str], expected: Sequence[str]) -> str:
+    """How two channel lists differ, for a message: ``"differing names [...]"`` or
+    ``"order differs"`` (empty when they are equal).
+
+    Examples
+    --------
+    >>> channel_difference(["a", "b"], ["b", "a"]), channel_difference(["a", "c"], ["a"])
+    ('order differs', "differing names ['c']")
+    """
+    if tuple(channels) == tuple(expected):
+        return ""
+    wrong = sorted(set(channels) ^ set(expected))
+    return f"differing names {wrong}" if wrong else "order differs"
 
 
 @functools.lru_cache(maxsize=1)

@@ -14,6 +14,7 @@ stage skips runs that exist.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -25,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from damperml.channels import CHANNELS, SensorLayout, study_layout
+from damperml.channels import CHANNELS, SensorLayout, channel_difference, study_layout
 from damperml.io import atomic_write, canonical_json, jsonable
 
 __all__ = [
@@ -125,12 +126,13 @@ class RunRecord:
         """Sampling rate [Hz] (``meta["fs_hz"]``)."""
         return float(self.meta["fs_hz"])
 
-    @property
+    @functools.cached_property
     def layout(self) -> SensorLayout:
-        """The sensor layout the run was recorded with (meta ``sensors``; a file that does not
-        record one holds the study's 36 channels: :func:`damperml.channels.study_layout`)."""
+        """The sensor layout the run was recorded with (meta ``sensors``, checked when the file
+        was read; a file that does not record one holds the study's 36 channels:
+        :func:`damperml.channels.study_layout`)."""
         if "sensors" in self.meta:
-            return SensorLayout.from_meta(self.meta["sensors"])
+            return SensorLayout.from_meta(self.meta["sensors"], checked=True)
         return study_layout()
 
     @property
@@ -228,11 +230,8 @@ def _validate_run(arrays: Mapping[str, np.ndarray], meta: Mapping, where: str) -
     else:  # a file from before the layout was recorded: the study's 36 channels
         expected, what = CHANNELS, "damperml.channels.CHANNELS (no layout recorded)"
     if channels != expected:
-        wrong = sorted(set(channels) ^ set(expected))
-        raise RunFileError(
-            f"{where}: channels differ from {what} "
-            f"({'order differs' if not wrong else f'differing names {wrong}'})"
-        )
+        raise RunFileError(f"{where}: channels differ from {what} "
+                           f"({channel_difference(channels, expected)})")
     for name in ("time_s", "distance_m", "acc"):
         if not np.all(np.isfinite(arrays[name])):
             raise RunFileError(f"{where}: {name} holds NaN or inf")

@@ -1,6 +1,6 @@
 """``damperml-robustness``: how a trained diagnosis model holds up when one condition changes.
 
-Issue 9, section 7: accuracy against speed, payload, sensor noise, the shortest irregularity
+Accuracy against speed, payload, sensor noise, the shortest irregularity
 wavelength, the track spectrum and a coach whose nominal parameters differ from the training
 coach's by +-10 %. Each variant of ``conf/robustness/default.yaml`` is the held-out test
 campaign (``robustness.base``) with its own overrides, simulated into a campaign of its own
@@ -46,7 +46,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
-from omegaconf import DictConfig
 
 from damperml import io, tracking
 from damperml.apps.interrupts import handle_interrupts

@@ -53,14 +53,14 @@ import damperml
 from damperml.apps import CONF_DIR
 from damperml.apps.interrupts import HANDLED_SIGNALS, Interrupted, handle_interrupts
 from damperml.apps.usage import APP_GROUPS, register_usage_resolver
+from damperml.channels import SensorLayout
 from damperml.config_keys import check_groups
 from damperml.io import remove_stale_temp_files
-from damperml.channels import SensorLayout
 from damperml.migrations import inputs_v1
 from damperml.runs import HASH_SCHEMA, read_run_meta, run_input_hash, write_run
 from damperml.scenarios import Scenario, scenarios_from_config
+from damperml.schema import IRREGULARITY, SIMULATE, VEHICLE, validate
 from damperml.sim.contact import contact_input_digest
-from damperml.schema import IRREGULARITY, SIMULATE, validate
 from damperml.sim.irregularity import load_irregularities
 from damperml.sim.simulation import INTEGRATORS, critical_speed_kmh, simulate_batch
 from damperml.sim.track import load_track
@@ -335,7 +335,7 @@ def check_below_critical_speed(cfg: DictConfig, batches: list[list[RunSpec]]) ->
     ValueError
         Naming the runs, their speeds and critical speeds [km/h].
     """
-    vehicle = CoachModel(OmegaConf.to_container(cfg.vehicle, resolve=True)).params  # checked once
+    vehicle = validate(OmegaConf.to_container(cfg.vehicle, resolve=True), VEHICLE, "vehicle")
     bad = []
     for batch in batches:
         for spec in batch:

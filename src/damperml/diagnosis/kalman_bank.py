@@ -48,6 +48,7 @@ import scipy.stats
 from numba import njit
 from threadpoolctl import threadpool_limits
 
+from damperml.channels import channel_difference
 from damperml.diagnosis.coach_filter_model import (
     model_channels,
     check_positive,
@@ -1363,7 +1364,7 @@ def assess_record(bank: KalmanFilterBank, record, sections: Sequence[int] | None
     """
     meta = record.meta
     if record.channels != bank.coach.sensors.names:
-        differ = sorted(set(record.channels) ^ set(bank.coach.sensors.names)) or "their order"
+        differ = channel_difference(record.channels, bank.coach.sensors.names)
         raise ValueError(f"run {record.run_id}: its sensors differ from the layout of the coach "
                          f"the bank observes ({differ}); build the bank on that vehicle's config")
     secs = record.sections

@@ -37,7 +37,7 @@ from damperml.io import (
     temp_prefix,
 )
 from damperml.scenarios import DAMPERS
-from damperml.schema import SPLIT_SUBSET, validate
+from damperml.schema import SPLIT_SUBSET, DirectoryName, validate
 
 __all__ = [
     "DATASET_FORMAT_VERSION",
@@ -225,7 +225,7 @@ def check_version_name(version: Any) -> str:
         (so a version never escapes ``features_dir``).
     """
     version = str(version) if version is not None else ""
-    if not version or any(not (c.isalnum() or c in "._-") for c in version) or version[0] == ".":
+    if not DirectoryName().is_satisfied_by(version):  # the rule of every folder name
         raise ValueError(f"version = {version!r}: use letters, digits, '.', '_' and '-'")
     return version
 

@@ -70,7 +70,7 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
-from damperml.channels import CHANNELS, SensorLayout
+from damperml.channels import CHANNELS, SensorLayout, channel_difference
 from damperml.ml.datasets import FeatureDataset, check_version_name, save_dataset
 from damperml.ml.spectral import welch_spectra
 from damperml.ml.transmissibility import (
@@ -1062,9 +1062,9 @@ def build_dataset(
         if channels is None:
             channels = record.channels
         elif record.channels != channels:
-            differ = sorted(set(record.channels) ^ set(channels)) or "the same names in another order"
             raise ValueError(f"run {record.run_id!r} ({p}) has another sensor layout than the "
-                             f"dataset's first run {next(iter(sources))!r}: {differ}; one dataset "
+                             f"dataset's first run {next(iter(sources))!r} "
+                             f"({channel_difference(record.channels, channels)}); one dataset "
                              "holds runs of one layout (build one per vehicle layout)")
         sources[record.run_id] = record.content_hash
         X_run, rows_run = run_features(record, cfg)
